@@ -1,0 +1,19 @@
+"""The elegant-stepping controller, in pure numpy (compiled with numba where available).
+
+This package imports neither MuJoCo nor `elegant_mj`: it sees the world only through the
+observation it is given.
+"""
+
+from controllers.layout import REFLEX_NAMES, REFLEX_NONE, REFLEX_PE, REFLEX_PP
+from controllers.stepper import ElegantStepper, StepperParams, controller_reset, controller_step
+
+__all__ = [
+    "REFLEX_NAMES",
+    "REFLEX_NONE",
+    "REFLEX_PE",
+    "REFLEX_PP",
+    "ElegantStepper",
+    "StepperParams",
+    "controller_reset",
+    "controller_step",
+]

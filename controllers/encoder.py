@@ -1,0 +1,32 @@
+"""The range encoder (§3.2): an interval code of the distance to the obstacle."""
+
+from __future__ import annotations
+
+import math
+
+from controllers._jit import njit
+
+
+@njit
+def range_to_strides(range_m: float, offset_m: float, stride_m: float, noise: float) -> float:
+    """Distance from the foot to the obstacle's near face, in nominal strides S.
+
+    `range_m` is the rangefinder reading (negative: nothing in sight), `offset_m` the distance
+    from the foot to the rangefinder site, `noise` an additive error in S. Returns -1 when
+    nothing is in sight.
+    """
+    if range_m < 0.0:
+        return -1.0
+    d = (range_m + offset_m) / stride_m + noise
+    return d if d > 0.0 else 0.0
+
+
+@njit
+def encode_cell(d: float, cell_width: float, n_cells: int) -> int:
+    """One-hot cell index: cell i is on when d is in [w i, w (i+1)); -1 when none is."""
+    if d < 0.0:
+        return -1
+    i = int(math.floor(d / cell_width))
+    if i >= n_cells:
+        return -1
+    return i

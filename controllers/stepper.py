@@ -1,0 +1,230 @@
+"""The elegant-stepping controller: CPG + range encoder + STM + BLN + learning, one step at a time.
+
+`controller_step` is the whole controller for one time step on flat arrays; the batch runner's
+compiled loop calls it inline, and `ElegantStepper.act` calls the very same function, so a
+policy rollout and a batch run compute the same numbers.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+
+from controllers import layout as L
+from controllers._jit import njit
+from controllers.bln import bl_update, bln_drive, stm_update, trace_update
+from controllers.cpg import advance_phase, burst_shape, phase_pulse
+from controllers.encoder import encode_cell, range_to_strides
+from controllers.learning import learn
+
+
+@dataclass
+class StepperParams:
+    """Numbers the controller needs, in the controller's own units (s, fractions of P, S, m)."""
+
+    dt: float
+    """Controller step, s: the physics step."""
+    stride_m: float
+    """Nominal stride S, m: converts the rangefinder reading to strides."""
+    amp: float
+    """Lift amplitude that gives the nominal peak foot height."""
+    amp_reflex: float
+    """Lift amplitude of a swing under the lift reflex."""
+    amp_pp: float
+    """Lift of the paw-placement response."""
+    range_offset_m: float = 0.0
+    """Distance from the foot to the rangefinder site, m."""
+    period: float = 1.0
+    softness: float = 0.05
+    pp_hold: float = 0.15
+    tonic_bl: float = 0.25
+    bl_min: float = 0.05
+    bl_max: float = 0.55
+    authority: float = 0.5
+    tau_bl: float = 1.0 / 3.0
+    tau_stm: float = 1.0
+    tau_act: float = 1.0
+    cell_width: float = 0.1
+    n_cells: int = 40
+    learning_rate: float = 0.5
+    epsilon: float = 0.1
+    reflex_range: float = 1.0
+    phase_pulse: float = 0.02
+    trace_synapse: bool = False
+    learn: bool = True
+    range_noise: float = 0.0
+    """Standard deviation of the range noise, S."""
+
+    def vector(self) -> np.ndarray:
+        p = np.zeros(L.N_PARAMS)
+        p[L.P_DT] = self.dt
+        p[L.P_PERIOD] = self.period
+        p[L.P_SOFTNESS] = self.softness
+        p[L.P_AMP] = self.amp
+        p[L.P_AMP_REFLEX] = self.amp_reflex
+        p[L.P_AMP_PP] = self.amp_pp
+        p[L.P_PP_HOLD] = self.pp_hold
+        p[L.P_TONIC_BL] = self.tonic_bl
+        p[L.P_BL_MIN] = self.bl_min
+        p[L.P_BL_MAX] = self.bl_max
+        p[L.P_AUTHORITY] = self.authority
+        p[L.P_TAU_BL] = self.tau_bl
+        p[L.P_TAU_STM] = self.tau_stm
+        p[L.P_TAU_ACT] = self.tau_act
+        p[L.P_CELL_WIDTH] = self.cell_width
+        p[L.P_N_CELLS] = self.n_cells
+        p[L.P_LEARNING_RATE] = self.learning_rate
+        p[L.P_EPSILON] = self.epsilon
+        p[L.P_REFLEX_RANGE] = self.reflex_range
+        p[L.P_STRIDE_M] = self.stride_m
+        p[L.P_RANGE_OFFSET_M] = self.range_offset_m
+        p[L.P_PHASE_PULSE] = self.phase_pulse
+        p[L.P_TRACE_SYNAPSE] = 1.0 if self.trace_synapse else 0.0
+        p[L.P_LEARN] = 1.0 if self.learn else 0.0
+        return p
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+@njit
+def controller_reset(p: np.ndarray, s: np.ndarray, stm: np.ndarray, act: np.ndarray) -> None:
+    """Start of a trial: phase 0, bl = T_bl, STM and traces cleared. Weights are kept."""
+    s[:] = 0.0
+    s[L.S_BL] = min(max(p[L.P_TONIC_BL], p[L.P_BL_MIN]), p[L.P_BL_MAX])
+    s[L.S_AMP] = p[L.P_AMP]
+    s[L.S_CELL] = -1.0
+    s[L.S_BURST_ON] = 1.0
+    s[L.S_BURST_LEN] = -1.0
+    stm[:] = 0.0
+    act[:] = 0.0
+
+
+@njit
+def controller_step(p: np.ndarray, s: np.ndarray, stm: np.ndarray, act: np.ndarray,
+                    w: np.ndarray, range_m: float, foot_down: float, reflex: int,
+                    noise: float) -> float:
+    """Advance the controller by one step of p[P_DT] and return Lift (the muscle command).
+
+    Order within the step: learning on this step's reflex (eq. 7), encoding (§3.2), STM (eq. 2),
+    traces (eq. 4), BLN (eqs. 3, 5, 6), then the CPG (Fig. 2) with the lift reflex and the
+    paw-placement response.
+    """
+    dt = p[L.P_DT]
+    t = s[L.S_TIME]
+    if reflex != 0:
+        if p[L.P_LEARN] > 0.0:
+            delta = 1.0 if reflex == L.REFLEX_PP else -1.0
+            learn(w, act, delta, p[L.P_LEARNING_RATE], p[L.P_EPSILON])
+        if reflex == L.REFLEX_PP:
+            s[L.S_PP_ACTIVE] = 1.0
+            s[L.S_PP_UNTIL] = t + p[L.P_PP_HOLD]
+
+    d = range_to_strides(range_m, p[L.P_RANGE_OFFSET_M], p[L.P_STRIDE_M], noise)
+    cell = encode_cell(d, p[L.P_CELL_WIDTH], int(p[L.P_N_CELLS]))
+    s[L.S_CELL] = cell
+
+    stm_update(stm, cell, 1.0 if foot_down > 0.5 else 0.0, dt, p[L.P_TAU_STM])
+    trace_update(act, stm, w, dt, p[L.P_TAU_ACT], p[L.P_TRACE_SYNAPSE] > 0.0)
+    dbl = bln_drive(w, stm)
+    s[L.S_DBL] = dbl
+    bl = bl_update(s[L.S_BL], dbl, dt, p[L.P_TAU_BL], p[L.P_AUTHORITY], p[L.P_TONIC_BL],
+                   p[L.P_BL_MIN], p[L.P_BL_MAX])
+    s[L.S_BL] = bl
+
+    soft = p[L.P_SOFTNESS]
+    phi_old = s[L.S_PHI]
+    phi, wrapped = advance_phase(phi_old, dt, p[L.P_PERIOD])
+    if wrapped:
+        s[L.S_CYCLE] += 1.0
+    onset = 1.0 - 0.5 * soft
+    if phi_old < onset <= phi:
+        # Burst onset: the lift reflex looks once, for the whole coming swing.
+        reflex_on = 0.0 <= d < p[L.P_REFLEX_RANGE]
+        s[L.S_LIFT_REFLEX] = 1.0 if reflex_on else 0.0
+        s[L.S_AMP] = p[L.P_AMP_REFLEX] if reflex_on else p[L.P_AMP]
+        s[L.S_BURST_ON] = 1.0
+        s[L.S_BURST_LEN] = -1.0
+    if s[L.S_BURST_ON] > 0.0 and bl <= phi < onset:
+        # The burst's half-amplitude point: this cycle's effective burst length.
+        s[L.S_BURST_ON] = 0.0
+        s[L.S_BURST_LEN] = bl
+        s[L.S_BURST_DBL] = dbl
+    s[L.S_PHI] = phi
+
+    lift = s[L.S_AMP] * burst_shape(phi, bl, soft)
+    if s[L.S_PP_ACTIVE] > 0.0:
+        if t >= s[L.S_PP_UNTIL] and s[L.S_BURST_ON] == 0.0:
+            s[L.S_PP_ACTIVE] = 0.0
+        elif lift < p[L.P_AMP_PP]:
+            lift = p[L.P_AMP_PP]
+    s[L.S_LIFT] = lift
+    s[L.S_PHASE] = phase_pulse(phi, p[L.P_PHASE_PULSE])
+    s[L.S_TIME] = t + dt
+    s[L.S_STEP] += 1.0
+    return lift
+
+
+class ElegantStepper:
+    """The elegant-stepping controller as a policy: `reset()`, then `act(observation) -> Lift`.
+
+    The observation is a mapping with at least `range` (rangefinder reading, m; negative when
+    nothing is in sight), `foot_down` (0 or 1) and `reflex` (0 none, 1 pp, 2 pe), as the
+    dm_control environment gives it. Weights persist across `reset()`: learning carries over
+    from trial to trial. Range noise, if any, is drawn from a generator seeded by `seed`.
+    """
+
+    def __init__(self, params: StepperParams, weights: np.ndarray | None = None,
+                 seed: int = 0, max_steps: int = 1 << 16) -> None:
+        self.params = params
+        self.p = params.vector()
+        n = params.n_cells
+        if weights is None:
+            self.w = np.zeros(n)
+        else:
+            w = np.asarray(weights, dtype=np.float64)
+            if w.shape != (n,):
+                raise ValueError(f"weights have shape {w.shape}, expected ({n},)")
+            self.w = w.copy()
+        self.s = np.zeros(L.N_STATE)
+        self.stm = np.zeros(n)
+        self.act_trace = np.zeros(n)
+        self.max_steps = max_steps
+        self.seed = seed
+        self.trials_started = 0
+        """Trials begun so far; trial k's range noise depends only on (seed, k)."""
+        self.noise = np.zeros(max_steps)
+        self._k = 0
+        controller_reset(self.p, self.s, self.stm, self.act_trace)
+
+    def reset(self) -> None:
+        """Start a trial. Draws this trial's range noise, clears STM, traces and the CPG."""
+        controller_reset(self.p, self.s, self.stm, self.act_trace)
+        if self.params.range_noise > 0.0:
+            rng = np.random.default_rng(
+                np.random.SeedSequence([self.seed, 0x5EED, self.trials_started]))
+            self.noise[:] = rng.normal(0.0, self.params.range_noise, self.max_steps)
+        self.trials_started += 1
+        self._k = 0
+
+    def act(self, observation: Any) -> np.ndarray:
+        """One control step. Returns the Lift command as a 1-element array (the action)."""
+        k = self._k
+        noise = self.noise[k] if k < self.max_steps else 0.0
+        self._k = k + 1
+        lift = controller_step(
+            self.p, self.s, self.stm, self.act_trace, self.w,
+            float(np.asarray(observation["range"]).reshape(-1)[0]),
+            float(np.asarray(observation["foot_down"]).reshape(-1)[0]),
+            int(np.asarray(observation["reflex"]).reshape(-1)[0]), noise)
+        return np.array([lift])
+
+    @property
+    def bl(self) -> float:
+        return float(self.s[L.S_BL])
+
+    @property
+    def weights(self) -> np.ndarray:
+        return self.w

@@ -1,0 +1,146 @@
+"""Calibration runs on the obstacle-free treadmill, cached per configuration.
+
+- Lift amplitudes: bisection on the amplitude until the peak foot height of a swing at the
+  largest bl equals `peak_height` (and `lift_reflex_height`, `pp_lift_height`).
+- Nominal stride S: belt travel per cycle at tonic burst length, no learning, no obstacle.
+S is measured, never assumed: it depends on the muscle lag, the servo and the belt dynamics.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from elegant_mj import kernel as K
+from elegant_mj.config import Config, physics_key
+from elegant_mj.trial import TrialRunner, stepper_params
+
+CALIBRATION_CYCLES = 12
+SETTLE_CYCLES = 3
+
+
+@dataclass
+class Calibration:
+    key: str
+    amp: float
+    amp_reflex: float
+    amp_pp: float
+    stride_m: float
+    peak_height_u: float
+    reflex_height_u: float
+    pp_height_u: float
+    range_offset_m: float
+    stride_sd_m: float
+    notes: list[str] = dataclasses.field(default_factory=list)
+
+    def to_dict(self) -> dict[str, object]:
+        return dataclasses.asdict(self)
+
+
+def cache_dir() -> Path:
+    root = os.environ.get("ELEGANT_MJ_CACHE")
+    if root:
+        return Path(root)
+    xdg = os.environ.get("XDG_CACHE_HOME")
+    return (Path(xdg) if xdg else Path.home() / ".cache") / "elegant_mj"
+
+
+def _free_runner(cfg: Config, amp: float, bl: float, cycles: int) -> TrialRunner:
+    c = dataclasses.replace(cfg, controller=dataclasses.replace(
+        cfg.controller, tonic_bl=bl, bl_min=min(bl, cfg.controller.bl_min),
+        bl_max=max(bl, cfg.controller.bl_max)))
+    c = dataclasses.replace(c, trial=dataclasses.replace(cfg.trial, timeout_cycles=cycles))
+    params = stepper_params(c, amp, amp, amp, 1.0, 0.0)
+    params.learn = False
+    params.authority = 0.0
+    return TrialRunner(c, params, obstacles=[], log_every=1)
+
+
+def peak_height_u(cfg: Config, amp: float, bl: float) -> float:
+    """Peak foot height of the steady gait at burst length bl and amplitude amp, u."""
+    runner = _free_runner(cfg, amp, bl, SETTLE_CYCLES)
+    res = runner.run(0.0)
+    f = res.frames
+    assert f is not None
+    late = f[f[:, K.F_TIME] >= (SETTLE_CYCLES - 1) * cfg.controller.period]
+    return float(late[:, K.F_FOOT_Z].max()) / cfg.model.unit_length
+
+
+def _bisect_amp(cfg: Config, target_u: float, bl: float, notes: list[str]) -> float:
+    lo, hi = 0.0, 3.0
+    while peak_height_u(cfg, hi, bl) < target_u:
+        if hi >= 20.0:
+            notes.append(f"peak height {target_u} u is unreachable at bl {bl}: amplitude capped "
+                         f"at 20 (reached {peak_height_u(cfg, 20.0, bl):.3f} u)")
+            return 20.0
+        hi = min(hi * 2.0, 20.0)
+    for _ in range(30):
+        mid = 0.5 * (lo + hi)
+        if peak_height_u(cfg, mid, bl) < target_u:
+            lo = mid
+        else:
+            hi = mid
+        if hi - lo < 1e-5:
+            break
+    return 0.5 * (lo + hi)
+
+
+def measure_stride(cfg: Config, amp: float) -> tuple[float, float]:
+    """(mean, SD) of belt travel per cycle at tonic bl, m."""
+    runner = _free_runner(cfg, amp, cfg.controller.tonic_bl, CALIBRATION_CYCLES)
+    runner.physics.set_stride(1.0)
+    res = runner.run(0.0)
+    f = res.frames
+    assert f is not None
+    period = cfg.controller.period
+    xs = []
+    for c in range(SETTLE_CYCLES, CALIBRATION_CYCLES):
+        i = np.searchsorted(f[:, K.F_TIME], c * period - 1e-9)
+        xs.append(f[min(i, len(f) - 1), K.F_BELT_X])
+    travel = -np.diff(np.array(xs))
+    return float(travel.mean()), float(travel.std())
+
+
+def calibrate(cfg: Config, use_cache: bool = True) -> Calibration:
+    key = physics_key(cfg)
+    path = cache_dir() / f"calibration-{key}.json"
+    if use_cache and path.exists():
+        try:
+            data = json.loads(path.read_text())
+            return Calibration(**data)
+        except (ValueError, TypeError):
+            pass  # a corrupt cache entry is recomputed
+    c = cfg.controller
+    notes: list[str] = []
+    amp = _bisect_amp(cfg, c.peak_height, c.bl_max, notes)
+    amp_reflex = _bisect_amp(cfg, c.lift_reflex_height, c.bl_max, notes)
+    amp_pp = _bisect_amp(cfg, c.pp_lift_height, c.bl_max, notes)
+    stride, stride_sd = measure_stride(cfg, amp)
+    if stride <= 0.0:
+        raise ValueError("calibration measured no belt travel per cycle")
+    probe = _free_runner(cfg, amp, c.bl_max, 1)
+    cal = Calibration(
+        key=key, amp=amp, amp_reflex=amp_reflex, amp_pp=amp_pp, stride_m=stride,
+        peak_height_u=peak_height_u(cfg, amp, c.bl_max),
+        reflex_height_u=peak_height_u(cfg, amp_reflex, c.bl_max),
+        pp_height_u=peak_height_u(cfg, amp_pp, c.bl_max),
+        range_offset_m=probe.physics.range_offset_m, stride_sd_m=stride_sd, notes=notes)
+    if use_cache:
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            tmp = path.with_suffix(f".tmp{os.getpid()}")
+            tmp.write_text(json.dumps(cal.to_dict(), indent=2))
+            os.replace(tmp, path)
+        except OSError:
+            pass  # caching is an optimisation only
+    return cal
+
+
+def params_for(cfg: Config, cal: Calibration):  # noqa: ANN201 - StepperParams
+    return stepper_params(cfg, cal.amp, cal.amp_reflex, cal.amp_pp, cal.stride_m,
+                          cal.range_offset_m)

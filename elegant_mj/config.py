@@ -1,0 +1,398 @@
+"""Typed, validated configuration: one dataclass tree, loadable from TOML, overridable per field.
+
+Every default documents its unit and where it comes from; `docs/MODEL_DEVIATIONS.md` lists the
+ones that differ from the paper and why. `paper_preset()` gives the paper's literal constants.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+import tomllib
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+import tomli_w
+
+from elegant_mj.errors import ConfigError
+
+
+@dataclass
+class ModelConfig:
+    """Mechanics (MODEL.md §2). Lengths are in paper units u unless a field says otherwise."""
+
+    unit_length: float = 0.05
+    """Metres per paper unit u. 0.05 m makes the hip 0.30 m high: a cat-sized hindlimb."""
+    timestep: float = 0.002
+    """MuJoCo step, s. The controller is stepped every physics step with this dt."""
+    tau_flex: float = 0.05
+    """Muscle time constant of eq. 1, s (paper: 5.0, read here as 5 Euler steps of 0.01 s)."""
+    belt_speed: float = 4.0
+    """Belt speed toward the leg while the foot is in the air, u/s (the paper's dx/dt = 4 F)."""
+    belt_force_limit: float = 5.0
+    """Belt actuator force limit, N: an obstacle that hits the leg stalls the belt."""
+    servo_kp: float = 60.0
+    """Hip position-servo stiffness, N m/rad: drives q to Flex."""
+    servo_kv: float = 1.2
+    """Hip position-servo damping, N m s/rad."""
+    stance_preload: float = 0.1
+    """Servo set-point offset, rad: at Flex = 0 the servo holds the leg on its q = 0 stop, as
+    body weight would; the foot lifts once Flex exceeds it."""
+
+
+@dataclass
+class ControllerConfig:
+    """CPG, range encoder, STM, BLN and learning (MODEL.md §3)."""
+
+    period: float = 1.0
+    """CPG period P, s."""
+    softness: float = 0.05
+    """Width of the Lift ramps, fraction of P."""
+    tonic_bl: float = 0.25
+    """Tonic burst length T_bl, fraction of P (paper: 0.25)."""
+    bl_min: float = 0.05
+    """Lower clip of bl (paper: bl- = 0.3; see deviations)."""
+    bl_max: float = 0.55
+    """Upper clip of bl (paper: bl+ = 0.3; see deviations)."""
+    authority: float = 0.5
+    """BLN authority a_bl of eq. 6 (paper: 0.5)."""
+    tau_bl: float = 1.0 / 3.0
+    """BLN time constant, s (paper: 1/3)."""
+    tau_stm: float = 1.0
+    """STM time constant of eq. 2, s (paper: 1.0)."""
+    tau_act: float = 1.0
+    """Eligibility-trace time constant of eq. 4, s (paper: 1.0)."""
+    n_cells: int = 40
+    """Range-encoder cells N (paper: not given; Fig. 7 shows indices up to about 30)."""
+    cell_width: float = 0.1
+    """Width of one range cell, nominal strides S (paper: 0.1)."""
+    learning_rate: float = 0.5
+    """a_act of eq. 7 (paper: 0.0005). Calibrated by `experiments/calibrate_learning.py`."""
+    epsilon: float = 0.1
+    """epsilon of eq. 7 (paper: 0.1)."""
+    trace_source: str = "stm"
+    """What the eligibility trace of eq. 4 follows: "stm" (x_STM, default) or "synapse"
+    (s_i = w_i x_STM, the paper's literal eq. 4, which never leaves 0 from w = 0)."""
+    peak_height: float = 1.0
+    """Peak foot height at the largest bl without the lift reflex, u. Sets the Lift amplitude."""
+    lift_reflex_height: float = 1.5
+    """Peak foot height of a swing started within `lift_reflex_range` of the obstacle, u."""
+    lift_reflex_range: float = 1.0
+    """Range below which the lift reflex fires at burst onset, S."""
+    pp_lift_height: float = 2.0
+    """Paw-placement response: the extra flexion targets this foot height, u."""
+    pp_hold: float = 0.15
+    """Paw-placement response lasts at least this long, s (or to the burst end if later)."""
+    phase_pulse: float = 0.02
+    """Width of the CPG's Phase pulse at cycle start, fraction of P."""
+    range_noise: float = 0.0
+    """Standard deviation of Gaussian noise added to the range reading, S (seeded)."""
+
+
+@dataclass
+class TrialConfig:
+    """The trial protocol (MODEL.md §4)."""
+
+    scale: float = 1.2
+    """Obstacle scale: the box is 0.2 scale u wide and 1.0 scale u high (paper: 0.2-1.5)."""
+    d0_min: float = 6.0
+    """Nearest start distance of the foot from the obstacle's near face, S."""
+    d0_max: float = 7.0
+    """Farthest start distance, S."""
+    timeout_cycles: int = 25
+    """A trial that has not ended after this many CPG cycles is a timeout."""
+    debounce: float = 0.03
+    """A contact must be absent this long, s, before a new contact episode (and reflex) starts."""
+    stall_cycles: float = 3.0
+    """Continuous obstacle contact this long, in cycles, ends the trial as "failed"."""
+
+
+@dataclass
+class RunConfig:
+    """One learning run."""
+
+    trials: int = 150
+    """Learning cycles (trials) in the run."""
+    seed: int = 0
+    """Seed of start distances and range noise."""
+
+
+@dataclass
+class LogConfig:
+    """MCAP logging."""
+
+    mcap: bool = False
+    """Write an MCAP log of the run."""
+    rate_hz: float = 100.0
+    """Logged frames per simulated second (every k-th physics step, k = 1/(rate dt))."""
+
+
+@dataclass
+class Config:
+    model: ModelConfig = field(default_factory=ModelConfig)
+    controller: ControllerConfig = field(default_factory=ControllerConfig)
+    trial: TrialConfig = field(default_factory=TrialConfig)
+    run: RunConfig = field(default_factory=RunConfig)
+    log: LogConfig = field(default_factory=LogConfig)
+    preset: str = "default"
+    """Name of the preset the configuration started from ("default" or "paper")."""
+
+
+# (low, high, low_inclusive, high_inclusive) for every numeric field.
+_RANGES: dict[str, tuple[float, float, bool, bool]] = {
+    "model.unit_length": (0.005, 1.0, True, True),
+    "model.timestep": (1e-5, 0.01, True, True),
+    "model.tau_flex": (1e-3, 100.0, True, True),
+    "model.belt_speed": (0.0, 100.0, False, True),
+    "model.belt_force_limit": (0.0, 1e4, False, True),
+    "model.servo_kp": (0.0, 1e5, False, True),
+    "model.servo_kv": (0.0, 1e4, True, True),
+    "model.stance_preload": (0.0, 0.5, True, True),
+    "controller.period": (0.05, 100.0, True, True),
+    "controller.softness": (0.0, 0.3, True, True),
+    "controller.tonic_bl": (0.0, 0.9, False, True),
+    "controller.bl_min": (0.0, 0.9, True, True),
+    "controller.bl_max": (0.0, 0.9, False, True),
+    "controller.authority": (0.0, 100.0, True, True),
+    "controller.tau_bl": (1e-3, 100.0, True, True),
+    "controller.tau_stm": (1e-3, 100.0, True, True),
+    "controller.tau_act": (1e-3, 100.0, True, True),
+    "controller.n_cells": (1, 1000, True, True),
+    "controller.cell_width": (1e-3, 10.0, True, True),
+    "controller.learning_rate": (0.0, 1e3, True, True),
+    "controller.epsilon": (0.0, 100.0, True, True),
+    "controller.peak_height": (0.05, 5.0, True, True),
+    "controller.lift_reflex_height": (0.05, 5.5, True, True),
+    "controller.lift_reflex_range": (0.0, 100.0, True, True),
+    "controller.pp_lift_height": (0.05, 5.9, True, True),
+    "controller.pp_hold": (0.0, 10.0, True, True),
+    "controller.phase_pulse": (1e-4, 0.5, True, True),
+    "controller.range_noise": (0.0, 10.0, True, True),
+    "trial.scale": (0.2, 1.5, True, True),
+    "trial.d0_min": (0.0, 20.0, False, True),
+    "trial.d0_max": (0.0, 20.0, False, True),
+    "trial.timeout_cycles": (1, 1000, True, True),
+    "trial.debounce": (0.0, 1.0, True, True),
+    "trial.stall_cycles": (0.1, 1000.0, True, True),
+    "run.trials": (1, 10**7, True, True),
+    "run.seed": (0, 2**63 - 1, True, True),
+    "log.rate_hz": (0.1, 1e5, True, True),
+}
+_CHOICES: dict[str, tuple[str, ...]] = {
+    "controller.trace_source": ("stm", "synapse"),
+    "preset": ("default", "paper"),
+}
+
+
+def paper_preset() -> Config:
+    """The paper's literal constants (Appendix), where they can be applied at all."""
+    cfg = Config(preset="paper")
+    cfg.model.tau_flex = 5.0
+    cfg.model.timestep = 0.01
+    cfg.controller.bl_min = 0.3
+    cfg.controller.bl_max = 0.3
+    cfg.controller.learning_rate = 0.0005
+    cfg.controller.epsilon = 0.1
+    cfg.controller.trace_source = "synapse"
+    return cfg
+
+
+PRESETS = {"default": Config, "paper": paper_preset}
+
+
+def _sections(cfg: Config) -> dict[str, Any]:
+    return {f.name: getattr(cfg, f.name) for f in fields(cfg) if dataclasses.is_dataclass(f.type)
+            or dataclasses.is_dataclass(getattr(cfg, f.name))}
+
+
+def to_dict(cfg: Config) -> dict[str, Any]:
+    return dataclasses.asdict(cfg)
+
+
+def _field_types(obj: Any) -> dict[str, Any]:
+    return {f.name: f for f in fields(obj)}
+
+
+def _coerce(path: str, current: Any, value: Any) -> Any:
+    """Coerce `value` to the type of the field's current value, or raise ConfigError."""
+    if isinstance(current, bool):
+        if isinstance(value, bool):
+            return value
+        if isinstance(value, str) and value.lower() in ("true", "false", "1", "0", "yes", "no"):
+            return value.lower() in ("true", "1", "yes")
+        raise ConfigError(f"{path} must be true or false, got {value!r}")
+    if isinstance(current, int):
+        if isinstance(value, bool):
+            raise ConfigError(f"{path} must be an integer, got {value!r}")
+        if isinstance(value, int):
+            return value
+        if isinstance(value, float) and value.is_integer():
+            return int(value)
+        if isinstance(value, str):
+            try:
+                return int(value)
+            except ValueError:
+                pass
+        raise ConfigError(f"{path} must be an integer, got {value!r}")
+    if isinstance(current, float):
+        if isinstance(value, bool):
+            raise ConfigError(f"{path} must be a number, got {value!r}")
+        if isinstance(value, int | float):
+            return float(value)
+        if isinstance(value, str):
+            try:
+                return float(value)
+            except ValueError:
+                pass
+        raise ConfigError(f"{path} must be a number, got {value!r}")
+    if isinstance(current, str):
+        if isinstance(value, str):
+            return value
+        raise ConfigError(f"{path} must be a string, got {value!r}")
+    raise ConfigError(f"{path} cannot be set")  # pragma: no cover
+
+
+def set_value(cfg: Config, path: str, value: Any) -> None:
+    """Set one field by its dotted path (`controller.epsilon`), coercing and checking its type."""
+    parts = path.split(".")
+    obj: Any = cfg
+    for i, part in enumerate(parts):
+        known = _field_types(obj)
+        if part not in known:
+            where = ".".join(parts[:i]) or "the top level"
+            names = ", ".join(sorted(known))
+            raise ConfigError(f"unknown configuration key {path!r} (in {where}: {names})")
+        if i == len(parts) - 1:
+            current = getattr(obj, part)
+            if dataclasses.is_dataclass(current):
+                raise ConfigError(f"{path} is a section; set one of its fields")
+            setattr(obj, part, _coerce(path, current, value))
+        else:
+            obj = getattr(obj, part)
+            if not dataclasses.is_dataclass(obj):
+                raise ConfigError(f"unknown configuration key {path!r}")
+
+
+def _parse_literal(text: str) -> Any:
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+def apply_overrides(cfg: Config, overrides: list[str]) -> None:
+    """Apply `key=value` strings, as given to `--set`."""
+    for item in overrides:
+        if "=" not in item:
+            raise ConfigError(f"--set expects key=value, got {item!r}")
+        key, text = item.split("=", 1)
+        set_value(cfg, key.strip(), _parse_literal(text.strip()))
+
+
+def _merge(cfg: Config, data: dict[str, Any], prefix: str = "") -> None:
+    for key, value in data.items():
+        path = f"{prefix}{key}"
+        if isinstance(value, dict):
+            obj: Any = cfg
+            for part in path.split("."):
+                if part not in _field_types(obj) or not dataclasses.is_dataclass(getattr(obj, part)):
+                    raise ConfigError(f"unknown configuration section {path!r}")
+                obj = getattr(obj, part)
+            _merge(cfg, value, prefix=f"{path}.")
+        else:
+            set_value(cfg, path, value)
+
+
+def load_toml(path: str | Path, base: Config | None = None) -> Config:
+    """Load a TOML file over `base` (or over the preset the file names, or the defaults)."""
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ConfigError(f"cannot read config file {p}: {exc.strerror or exc}") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"malformed TOML in {p}: {exc}") from None
+    preset = data.get("preset")
+    if base is None:
+        if preset is not None and preset not in PRESETS:
+            raise ConfigError(f"unknown preset {preset!r} in {p} (choose from default, paper)")
+        base = PRESETS[preset or "default"]()
+    _merge(base, data)
+    return base
+
+
+def save_toml(cfg: Config, path: str | Path) -> None:
+    Path(path).write_text(tomli_w.dumps(to_dict(cfg)), encoding="utf-8")
+
+
+def validate(cfg: Config) -> Config:
+    """Check every field's range and the relations between fields; raise ConfigError."""
+    flat = _flatten(to_dict(cfg))
+    for key, value in flat.items():
+        if key in _RANGES:
+            lo, hi, lo_inc, hi_inc = _RANGES[key]
+            if isinstance(value, float) and not math.isfinite(value):
+                raise ConfigError(f"{key} must be a finite number, got {value}")
+            ok_lo = value >= lo if lo_inc else value > lo
+            ok_hi = value <= hi if hi_inc else value < hi
+            if not (ok_lo and ok_hi):
+                lb = "[" if lo_inc else "("
+                rb = "]" if hi_inc else ")"
+                raise ConfigError(f"{key} = {value} is out of range {lb}{lo:g}, {hi:g}{rb}")
+        if key in _CHOICES and value not in _CHOICES[key]:
+            raise ConfigError(f"{key} = {value!r} is not one of {', '.join(_CHOICES[key])}")
+    c = cfg.controller
+    if c.bl_min > c.bl_max:
+        raise ConfigError(f"controller.bl_min ({c.bl_min}) exceeds controller.bl_max ({c.bl_max})")
+    if c.bl_max + c.softness >= 1.0:
+        raise ConfigError("controller.bl_max + controller.softness must stay below 1 (one period)")
+    if cfg.trial.d0_min > cfg.trial.d0_max:
+        raise ConfigError(f"trial.d0_min ({cfg.trial.d0_min}) exceeds trial.d0_max "
+                          f"({cfg.trial.d0_max})")
+    if c.lift_reflex_height < c.peak_height:
+        raise ConfigError("controller.lift_reflex_height must be at least controller.peak_height")
+    if c.pp_lift_height < c.lift_reflex_height:
+        raise ConfigError("controller.pp_lift_height must be at least "
+                          "controller.lift_reflex_height")
+    return cfg
+
+
+def _flatten(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        if isinstance(v, dict):
+            out.update(_flatten(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
+    return out
+
+
+def resolve(preset: str = "default", config_file: str | Path | None = None,
+            overrides: list[str] | None = None) -> Config:
+    """Preset, then TOML file, then `--set` overrides, then validation."""
+    if preset not in PRESETS:
+        raise ConfigError(f"unknown preset {preset!r} (choose from default, paper)")
+    cfg = PRESETS[preset]()
+    if config_file is not None:
+        cfg = load_toml(config_file, base=cfg if preset != "default" else None)
+    apply_overrides(cfg, overrides or [])
+    return validate(cfg)
+
+
+def physics_key(cfg: Config) -> str:
+    """Hash of everything that determines the calibration (amplitudes and stride length)."""
+    c = cfg.controller
+    relevant = {
+        "model": to_dict(cfg)["model"],
+        "controller": {k: getattr(c, k) for k in (
+            "period", "softness", "tonic_bl", "bl_max", "peak_height", "lift_reflex_height",
+            "pp_lift_height")},
+        "version": 3,
+    }
+    blob = json.dumps(relevant, sort_keys=True).encode()
+    return hashlib.sha256(blob).hexdigest()[:16]

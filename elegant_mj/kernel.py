@@ -1,0 +1,128 @@
+"""The closed loop of one trial, compiled: sense, act, gate the belt, step the physics.
+
+Per physics step, in this order (the dm_control task follows the same order):
+  1. the controller reads range, stance and the last step's reflex event and returns Lift;
+  2. the muscle control is set to Lift and the belt to its gated speed;
+  3. `mj_step`;
+  4. `monitor_step` detects reflexes, touchdowns and the end of the trial.
+Nothing is skipped between physics steps: the controller runs every step with dt = timestep.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from controllers import layout as L
+from controllers.stepper import controller_step
+from elegant_mj import sensing as S
+from elegant_mj.native import mj_step
+
+# Fields of one logged frame (every `log_every` physics steps).
+F_TIME = 0
+F_Q = 1
+F_QDOT = 2
+F_FLEX = 3
+F_FOOT_Z = 4
+F_DOWN = 5
+F_BELT_X = 6
+F_BELT_V = 7
+F_RANGE = 8
+F_LIFT = 9
+F_PHASE = 10
+F_BL = 11
+F_DBL = 12
+F_CELL = 13
+F_LIFT_REFLEX = 14
+F_OBS_FORCE = 15
+F_OBS_FOUND = 16
+F_DIST = 17
+F_PP = 18
+F_KNEE = 19
+F_REFLEX = 20
+N_FIELDS = 21
+FIELD_NAMES = (
+    "t", "q", "qdot", "flex", "foot_z", "foot_down", "belt_x", "belt_v", "range", "lift",
+    "phase", "bl", "dbl", "cell", "lift_reflex", "obstacle_force", "obstacle_contact",
+    "distance", "pp_active", "knee", "reflex",
+)
+
+# Per-cycle record: the burst length that cycle used, Delta bl at its burst end, belt x at the
+# cycle's end.
+C_BL = 0
+C_DBL = 1
+C_BELT_X = 2
+N_CYCLE_FIELDS = 3
+
+
+@njit(cache=False, nogil=True)
+def run_trial(m_ptr: int, d_ptr: int, sd: np.ndarray, ctrl: np.ndarray, act_dot: np.ndarray,
+              qpos: np.ndarray, qvel: np.ndarray, act: np.ndarray, idx: np.ndarray,
+              tp: np.ndarray, ts: np.ndarray, p: np.ndarray, s: np.ndarray, stm: np.ndarray,
+              trace_act: np.ndarray, w: np.ndarray, noise: np.ndarray, footfalls: np.ndarray,
+              reflexes: np.ndarray, cycles: np.ndarray, frames: np.ndarray, log_every: int,
+              max_steps: int, muscle: int, belt: int, knee_adr: int) -> tuple[int, int, int]:
+    """Run one trial from the current MuJoCo state. Returns (steps, cycles, frames) written.
+
+    `ts[TS_OUTCOME]` holds the outcome; a non-finite state stops the loop with outcome -1.
+    """
+    S.monitor_reset(ts, sd, idx, tp)
+    reflex = 0
+    n_cycles = 0
+    n_frames = 0
+    last_cycle = s[L.S_CYCLE]
+    k = 0
+    while k < max_steps:
+        down = S.foot_down(sd, idx, tp[S.TP_TOP_NZ])
+        nz = noise[k] if k < noise.shape[0] else 0.0
+        lift = controller_step(p, s, stm, trace_act, w, sd[idx[S.I_RANGE]], down, reflex, nz)
+        if s[L.S_CYCLE] != last_cycle:
+            last_cycle = s[L.S_CYCLE]
+            if n_cycles < cycles.shape[0]:
+                cycles[n_cycles, C_BL] = s[L.S_BURST_LEN] if s[L.S_BURST_LEN] >= 0 else s[L.S_BL]
+                cycles[n_cycles, C_DBL] = s[L.S_BURST_DBL]
+                cycles[n_cycles, C_BELT_X] = sd[idx[S.I_BELT_X]]
+            n_cycles += 1
+        ctrl[muscle] = lift
+        ctrl[belt] = S.belt_command(sd, idx, tp)
+        mj_step(m_ptr, d_ptr)
+        k += 1
+        if not (math.isfinite(qpos[0]) and math.isfinite(qvel[0]) and math.isfinite(qpos[2])):
+            ts[S.TS_OUTCOME] = -1.0
+            break
+        reflex = S.monitor_step(sd, act_dot, idx, tp, ts, footfalls, reflexes)
+        if log_every > 0 and k % log_every == 0 and n_frames < frames.shape[0]:
+            f = frames[n_frames]
+            f[F_TIME] = ts[S.TS_T]
+            f[F_Q] = sd[idx[S.I_Q]]
+            f[F_QDOT] = sd[idx[S.I_QDOT]]
+            f[F_FLEX] = act[0]
+            f[F_FOOT_Z] = sd[idx[S.I_FOOT_Z]]
+            f[F_DOWN] = ts[S.TS_DOWN]
+            f[F_BELT_X] = sd[idx[S.I_BELT_X]]
+            f[F_BELT_V] = sd[idx[S.I_BELT_V]]
+            f[F_RANGE] = sd[idx[S.I_RANGE]]
+            f[F_LIFT] = lift
+            f[F_PHASE] = s[L.S_PHASE]
+            f[F_BL] = s[L.S_BL]
+            f[F_DBL] = s[L.S_DBL]
+            f[F_CELL] = s[L.S_CELL]
+            f[F_LIFT_REFLEX] = s[L.S_LIFT_REFLEX]
+            f[F_OBS_FORCE] = ts[S.TS_OBS_FORCE]
+            f[F_OBS_FOUND] = ts[S.TS_OBS_FOUND]
+            f[F_DIST] = ts[S.TS_DIST]
+            f[F_PP] = s[L.S_PP_ACTIVE]
+            f[F_KNEE] = qpos[knee_adr]
+            f[F_REFLEX] = reflex
+            n_frames += 1
+        if ts[S.TS_OUTCOME] != S.OUTCOME_RUNNING:
+            break
+    # The cycle in progress, if its burst has ended.
+    if s[L.S_BURST_LEN] >= 0 and n_cycles < cycles.shape[0]:
+        cycles[n_cycles, C_BL] = s[L.S_BURST_LEN]
+        cycles[n_cycles, C_DBL] = s[L.S_BURST_DBL]
+        cycles[n_cycles, C_BELT_X] = sd[idx[S.I_BELT_X]]
+        n_cycles += 1
+    return k, n_cycles, n_frames

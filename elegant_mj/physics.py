@@ -1,0 +1,172 @@
+"""The leg on its treadmill as a dm_control `Physics`, with named helpers and index maps.
+
+The batch runner and the dm_control environment both use this class: one model, one set of
+sensor addresses, one reset sequence.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from dm_control import mujoco as dm_mujoco
+from dm_control.mujoco.wrapper import MjModel
+
+from elegant_mj import sensing as S
+from elegant_mj.config import Config
+from elegant_mj.model import FIRST_OBSTACLE_LOCAL_M, XML_UNIT, Obstacle, build_model
+
+
+class LegPhysics(dm_mujoco.Physics):
+    """dm_control Physics of the leg scene. Build it with `LegPhysics.build(cfg)`."""
+
+    cfg: Config
+    obstacles: list[Obstacle]
+    stride_m: float
+    idx: np.ndarray
+    tp: np.ndarray
+
+    @classmethod
+    def build(cls, cfg: Config, obstacles: list[Obstacle] | None = None,
+              stride_m: float = 1.0) -> LegPhysics:
+        if obstacles is None:
+            obstacles = [Obstacle(cfg.trial.scale)]
+        physics = cls.from_model(MjModel(build_model(cfg, obstacles)))
+        physics.configure(cfg, obstacles, stride_m)
+        return physics
+
+    def configure(self, cfg: Config, obstacles: list[Obstacle], stride_m: float) -> None:
+        """Build the index maps into sensordata and the trial parameters, once."""
+        self.cfg = cfg
+        self.obstacles = list(obstacles)
+        m = self.model.ptr
+        adr = {m.sensor(i).name: int(m.sensor_adr[i]) for i in range(m.nsensor)}
+        idx = np.zeros(S.I_OBS0 + 2 * len(obstacles), dtype=np.int64)
+        idx[S.I_Q] = adr["hip_q"]
+        idx[S.I_QDOT] = adr["hip_qdot"]
+        idx[S.I_FOOT_Z] = adr["foot_pos"] + 2
+        idx[S.I_BELT_X] = adr["belt_x"]
+        idx[S.I_BELT_V] = adr["belt_v"]
+        idx[S.I_RANGE] = adr["range"]
+        idx[S.I_FOOT_BELT] = adr["foot_belt"]
+        idx[S.I_N_OBS] = len(obstacles)
+        for j in range(len(obstacles)):
+            idx[S.I_OBS0 + 2 * j] = adr[f"foot_obstacle{j}"]
+            idx[S.I_OBS0 + 2 * j + 1] = adr[f"shank_obstacle{j}"]
+        self.idx = idx
+        self.muscle_id = m.actuator("muscle").id
+        self.belt_id = m.actuator("belt_drive").id
+        self.belt_qpos = int(m.jnt_qposadr[m.joint("belt").id])
+        self.hip_qpos = int(m.jnt_qposadr[m.joint("hip").id])
+        self.knee_qpos = int(m.jnt_qposadr[m.joint("knee").id])
+        k = cfg.model.unit_length / XML_UNIT
+        if obstacles:
+            g0 = m.geom("obstacle0")
+            self.near_local_m = float(m.geom_pos[g0.id][0] - m.geom_size[g0.id][0])
+            gl = m.geom(f"obstacle{len(obstacles) - 1}")
+            self.far_local_m = float(m.geom_pos[gl.id][0] + m.geom_size[gl.id][0])
+        else:
+            self.near_local_m = FIRST_OBSTACLE_LOCAL_M * k + 1e3
+            self.far_local_m = self.near_local_m
+        eye = m.site("eye").id
+        self.range_offset_m = float(m.site_pos[eye][0])
+        self.unit_m = cfg.model.unit_length
+        self.set_stride(stride_m)
+
+    def set_stride(self, stride_m: float) -> None:
+        cfg = self.cfg
+        self.stride_m = float(stride_m)
+        tp = np.zeros(S.N_TP)
+        tp[S.TP_DT] = cfg.model.timestep
+        tp[S.TP_PERIOD] = cfg.controller.period
+        tp[S.TP_STRIDE_M] = self.stride_m
+        tp[S.TP_NEAR_LOCAL_M] = self.near_local_m
+        tp[S.TP_FAR_LOCAL_M] = self.far_local_m
+        tp[S.TP_BELT_SPEED_M] = cfg.model.belt_speed * cfg.model.unit_length
+        tp[S.TP_DEBOUNCE] = cfg.trial.debounce
+        tp[S.TP_TIMEOUT_S] = cfg.trial.timeout_cycles * cfg.controller.period
+        tp[S.TP_STALL_S] = cfg.trial.stall_cycles * cfg.controller.period
+        tp[S.TP_TOP_NZ] = 0.7
+        self.tp = tp
+
+    # ---- reset -----------------------------------------------------------------------------
+    def place_obstacle(self, d0_strides: float) -> None:
+        """Put the first obstacle's near face d0 strides ahead of the foot, foot down."""
+        if self.obstacles:
+            self.data.qpos[self.belt_qpos] = d0_strides * self.stride_m - self.near_local_m
+        else:
+            self.data.qpos[self.belt_qpos] = 0.0
+        self.data.qpos[self.hip_qpos] = 0.0
+        self.data.qpos[self.knee_qpos] = 0.0
+        self.data.qvel[:] = 0.0
+        self.data.act[:] = 0.0
+        self.data.ctrl[:] = 0.0
+
+    def reset_trial(self, d0_strides: float) -> None:
+        """The same sequence as dm_control's `reset_context` around `initialize_episode`."""
+        self.reset()
+        self.place_obstacle(d0_strides)
+        self.after_reset()
+
+    # ---- named helpers ---------------------------------------------------------------------
+    @property
+    def sensordata(self) -> np.ndarray:
+        return self.data.sensordata
+
+    def hip_angle(self) -> float:
+        """Hip flexion q, rad (sensor `hip_q`)."""
+        return float(self.data.sensordata[self.idx[S.I_Q]])
+
+    def hip_velocity(self) -> float:
+        """Hip angular velocity dq/dt, rad/s (sensor `hip_qdot`)."""
+        return float(self.data.sensordata[self.idx[S.I_QDOT]])
+
+    def flex(self) -> float:
+        """Muscle activation Flex, rad of servo set-point (actuator `muscle` activation)."""
+        return float(self.data.act[0])
+
+    def flex_rate(self) -> float:
+        """dFlex/dt, 1/s, as MuJoCo's activation dynamics computed it."""
+        return float(self.data.act_dot[0])
+
+    def foot_height(self) -> float:
+        """Height of the foot point above the belt, m (sensor `foot_pos`, z)."""
+        return float(self.data.sensordata[self.idx[S.I_FOOT_Z]])
+
+    def foot_height_u(self) -> float:
+        return self.foot_height() / self.unit_m
+
+    def foot_down(self) -> bool:
+        """Stance: foot on the belt or on an obstacle's top (contact sensors)."""
+        return bool(S.foot_down(self.data.sensordata, self.idx, self.tp[S.TP_TOP_NZ]))
+
+    def range(self) -> float:
+        """Rangefinder reading, m; -1 when nothing is in sight (sensor `range`)."""
+        return float(self.data.sensordata[self.idx[S.I_RANGE]])
+
+    def obstacle_contact(self) -> tuple[bool, float]:
+        """(any foot or shank contact with an obstacle, total normal force in N)."""
+        found, force = S.obstacle_contact(self.data.sensordata, self.idx)
+        return bool(found), float(force)
+
+    def belt_position(self) -> float:
+        """Belt slide position, m (sensor `belt_x`)."""
+        return float(self.data.sensordata[self.idx[S.I_BELT_X]])
+
+    def belt_velocity(self) -> float:
+        """Belt velocity, m/s; negative moves obstacles toward the leg (sensor `belt_v`)."""
+        return float(self.data.sensordata[self.idx[S.I_BELT_V]])
+
+    def obstacle_distance(self) -> float:
+        """Signed distance from the foot to the first obstacle's near face, S (ground truth)."""
+        return (float(self.data.qpos[self.belt_qpos]) + self.near_local_m) / self.stride_m
+
+    def diverged(self) -> str | None:
+        """Name of the first MuJoCo instability warning raised so far, or None."""
+        import mujoco
+
+        for w in (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQVEL,
+                  mujoco.mjtWarning.mjWARN_BADQPOS):
+            if self.data.ptr.warning[int(w)].number > 0:
+                return w.name
+        if not (np.all(np.isfinite(self.data.qpos)) and np.all(np.isfinite(self.data.qvel))):
+            return "non-finite state"
+        return None
