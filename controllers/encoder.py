@@ -26,7 +26,7 @@ def encode_cell(d: float, cell_width: float, n_cells: int) -> int:
     """One-hot cell index: cell i is on when d is in [w i, w (i+1)); -1 when none is."""
     if d < 0.0:
         return -1
-    i = int(math.floor(d / cell_width))
+    i = math.floor(d / cell_width)
     if i >= n_cells:
         return -1
     return i

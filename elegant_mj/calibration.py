@@ -141,6 +141,6 @@ def calibrate(cfg: Config, use_cache: bool = True) -> Calibration:
     return cal
 
 
-def params_for(cfg: Config, cal: Calibration):  # noqa: ANN201 - StepperParams
+def params_for(cfg: Config, cal: Calibration):
     return stepper_params(cfg, cal.amp, cal.amp_reflex, cal.amp_pp, cal.stride_m,
                           cal.range_offset_m)

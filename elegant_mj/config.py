@@ -71,18 +71,18 @@ class ControllerConfig:
     """Width of one range cell, nominal strides S (paper: 0.1)."""
     learning_rate: float = 0.5
     """a_act of eq. 7 (paper: 0.0005). Calibrated by `experiments/calibrate_learning.py`."""
-    epsilon: float = 0.1
-    """epsilon of eq. 7 (paper: 0.1)."""
+    epsilon: float = 1.0
+    """epsilon of eq. 7 (paper: 0.1). Calibrated by `experiments/calibrate_learning.py`."""
     trace_source: str = "stm"
     """What the eligibility trace of eq. 4 follows: "stm" (x_STM, default) or "synapse"
     (s_i = w_i x_STM, the paper's literal eq. 4, which never leaves 0 from w = 0)."""
     peak_height: float = 1.0
     """Peak foot height at the largest bl without the lift reflex, u. Sets the Lift amplitude."""
-    lift_reflex_height: float = 1.5
+    lift_reflex_height: float = 2.0
     """Peak foot height of a swing started within `lift_reflex_range` of the obstacle, u."""
     lift_reflex_range: float = 1.0
     """Range below which the lift reflex fires at burst onset, S."""
-    pp_lift_height: float = 2.0
+    pp_lift_height: float = 2.5
     """Paw-placement response: the extra flexion targets this foot height, u."""
     pp_hold: float = 0.15
     """Paw-placement response lasts at least this long, s (or to the burst end if later)."""
@@ -203,11 +203,6 @@ def paper_preset() -> Config:
 PRESETS = {"default": Config, "paper": paper_preset}
 
 
-def _sections(cfg: Config) -> dict[str, Any]:
-    return {f.name: getattr(cfg, f.name) for f in fields(cfg) if dataclasses.is_dataclass(f.type)
-            or dataclasses.is_dataclass(getattr(cfg, f.name))}
-
-
 def to_dict(cfg: Config) -> dict[str, Any]:
     return dataclasses.asdict(cfg)
 
@@ -298,12 +293,19 @@ def _merge(cfg: Config, data: dict[str, Any], prefix: str = "") -> None:
         if isinstance(value, dict):
             obj: Any = cfg
             for part in path.split("."):
-                if part not in _field_types(obj) or not dataclasses.is_dataclass(getattr(obj, part)):
+                known = _field_types(obj)
+                if part not in known or not dataclasses.is_dataclass(getattr(obj, part)):
                     raise ConfigError(f"unknown configuration section {path!r}")
                 obj = getattr(obj, part)
             _merge(cfg, value, prefix=f"{path}.")
         else:
             set_value(cfg, path, value)
+
+
+def merge_dict(cfg: Config, data: dict[str, Any]) -> Config:
+    """Apply a nested dict (as read from TOML) onto `cfg`; unknown keys raise ConfigError."""
+    _merge(cfg, data)
+    return cfg
 
 
 def load_toml(path: str | Path, base: Config | None = None) -> Config:

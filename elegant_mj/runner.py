@@ -107,9 +107,16 @@ TrialHook = Callable[[int, TrialResult, np.ndarray], None]
 
 def learn(cfg: Config, out: str | Path | None = None, weights: np.ndarray | None = None,
           resume: bool = False, progress: bool = False, on_trial: TrialHook | None = None,
-          log_every: int = 0, calibration: Calibration | None = None) -> RunSummary:
-    """Run `cfg.run.trials` trials. With `out`, write the run directory as described above."""
+          log_every: int = 0, calibration: Calibration | None = None,
+          logger: Any = None) -> RunSummary:
+    """Run `cfg.run.trials` trials. With `out`, write the run directory as described above.
+
+    `logger`, if given, has `log_every` (physics steps per frame) and
+    `trial(trial, result, weights)`, called with each trial's frames.
+    """
     t0 = time.perf_counter()
+    if logger is not None:
+        log_every = logger.log_every
     cal = calibration or calibrate(cfg)
     out_dir = Path(out) if out is not None else None
     records: list[dict[str, Any]] = []
@@ -139,7 +146,7 @@ def learn(cfg: Config, out: str | Path | None = None, weights: np.ndarray | None
 
         bar = tqdm(total=cfg.run.trials, initial=start, unit="trial", desc="learn",
                    dynamic_ncols=True)
-    fh = open(out_dir / "trials.jsonl", "a", encoding="utf-8") if out_dir else None  # noqa: SIM115
+    fh = open(out_dir / "trials.jsonl", "a", encoding="utf-8") if out_dir else None
     try:
         for i in range(start, cfg.run.trials):
             d0 = d0_for_trial(cfg, cfg.run.seed, i)
@@ -150,6 +157,8 @@ def learn(cfg: Config, out: str | Path | None = None, weights: np.ndarray | None
                 fh.write(json.dumps(rec) + "\n")
                 fh.flush()
                 save_weights(out_dir / "weights.npy", runner.weights)
+            if logger is not None:
+                logger.trial(i + 1, res, runner.weights)
             if on_trial is not None:
                 on_trial(i + 1, res, runner.weights)
             if bar is not None:

@@ -73,8 +73,8 @@ class TrialRunner:
                  weights: np.ndarray | None = None, seed: int = 0, log_every: int = 0) -> None:
         self.cfg = cfg
         self.physics = LegPhysics.build(cfg, obstacles, stride_m=params.stride_m)
-        self.max_steps = int(round(cfg.trial.timeout_cycles * cfg.controller.period
-                                   / cfg.model.timestep)) + 2
+        self.max_steps = round(cfg.trial.timeout_cycles * cfg.controller.period
+                                   / cfg.model.timestep) + 2
         self.stepper = ElegantStepper(params, weights=weights, seed=seed,
                                       max_steps=self.max_steps)
         self.log_every = int(log_every)

@@ -1,0 +1,37 @@
+"""Name -> experiment, for `elegant-mj experiment NAME`."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from elegant_mj.config import Config
+from elegant_mj.errors import ConfigError
+
+
+def run_experiment(name: str, cfg: Config, out: Path, seeds: int = 10, workers: int | None = None,
+                   resume: bool = False, mcap: bool = False, backend: str = "process",
+                   address: str | None = None) -> dict:
+    if seeds < 1:
+        raise ConfigError(f"--seeds must be at least 1, got {seeds}")
+    if mcap:
+        cfg.log.mcap = True
+    if name == "quick-learning":
+        from experiments import quick_learning
+
+        summary = quick_learning.run(cfg, out, seeds=seeds, workers=workers, resume=resume,
+                                     backend=backend, address=address)
+    elif name == "footstep-variance":
+        from experiments import footstep_variance
+
+        summary = footstep_variance.run(cfg, out, seeds=seeds, workers=workers, resume=resume,
+                                        backend=backend, address=address)
+    elif name == "weights-vs-size":
+        from experiments import weights_size
+
+        summary = weights_size.run(cfg, out, seeds=seeds, workers=workers, resume=resume,
+                                   backend=backend, address=address)
+    else:  # pragma: no cover - argparse restricts the names
+        raise ConfigError(f"unknown experiment {name!r}")
+    print(json.dumps({k: v for k, v in summary.items() if not isinstance(v, dict)}, indent=2))
+    return summary

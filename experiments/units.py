@@ -1,0 +1,116 @@
+"""Units of work: one whole learning run each (learning is sequential within a run).
+
+A unit is described by a plain dict (picklable, JSON-able) so that it can be shipped to a
+process pool or a Dask worker; the MuJoCo model is built inside the worker. Each unit writes
+its own run directory; a unit whose directory holds a complete `summary.json` is finished and
+is skipped on resume.
+"""
+
+from __future__ import annotations
+
+import json
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from pathlib import Path
+from typing import Any
+
+from elegant_mj.config import PRESETS, Config, merge_dict, to_dict, validate
+
+
+def unit_spec(cfg: Config, out: Path, name: str, post_trials: int = 0) -> dict[str, Any]:
+    """A learning run of `cfg` into `out/name`; `post_trials` more trials with learning off
+    follow it (for footstep statistics after convergence), written to `post.jsonl`."""
+    return {"config": to_dict(cfg), "dir": str(out / name), "name": name,
+            "post_trials": post_trials}
+
+
+def is_finished(spec: dict[str, Any]) -> bool:
+    p = Path(spec["dir"]) / "unit.json"
+    if not p.exists():
+        return False
+    try:
+        done = json.loads(p.read_text())
+    except ValueError:
+        return False
+    return done.get("config") == spec["config"] and done.get("post_trials") == spec["post_trials"]
+
+
+def config_of(spec: dict[str, Any]) -> Config:
+    cfg = PRESETS[spec["config"].get("preset", "default")]()
+    merge_dict(cfg, spec["config"])
+    return validate(cfg)
+
+
+def run_unit(spec: dict[str, Any]) -> dict[str, Any]:
+    """Run one unit in this process; returns its summary (also written to `unit.json`)."""
+    import numpy as np
+
+    from elegant_mj.runner import learn
+    from elegant_mj.trial import TrialRunner, d0_for_trial
+
+    cfg = config_of(spec)
+    out = Path(spec["dir"])
+    summary = learn(cfg, out, resume=True)
+    result: dict[str, Any] = {"name": spec["name"], "summary": summary.to_dict()}
+    n_post = int(spec.get("post_trials", 0))
+    if n_post:
+        from elegant_mj.calibration import calibrate, params_for
+
+        w = np.load(out / "weights.npy")
+        params = params_for(cfg, calibrate(cfg))
+        params.learn = False
+        runner = TrialRunner(cfg, params, weights=w, seed=cfg.run.seed + 1_000_003)
+        runner.stepper.trials_started = cfg.run.trials
+        lines = []
+        for i in range(n_post):
+            res = runner.run(d0_for_trial(cfg, cfg.run.seed + 1_000_003, i))
+            lines.append(json.dumps(res.record(i + 1)))
+        (out / "post.jsonl").write_text("\n".join(lines) + "\n")
+    result["config"] = spec["config"]
+    result["post_trials"] = n_post
+    tmp = out / "unit.json.tmp"
+    tmp.write_text(json.dumps(result, indent=2))
+    tmp.replace(out / "unit.json")
+    return result
+
+
+def load_unit(spec: dict[str, Any]) -> dict[str, Any]:
+    return json.loads((Path(spec["dir"]) / "unit.json").read_text())
+
+
+def run_units(specs: list[dict[str, Any]], workers: int | None = None, resume: bool = True,
+              backend: str = "process", address: str | None = None, desc: str = "runs",
+              progress: bool = True) -> list[dict[str, Any]]:
+    """Run every unfinished unit; return all units' results in the order of `specs`."""
+    todo = [s for s in specs if not (resume and is_finished(s))]
+    if todo:
+        if backend == "dask":
+            from experiments.dask_backend import run_on_dask
+
+            run_on_dask(todo, workers=workers, address=address, desc=desc, progress=progress)
+        else:
+            _run_on_processes(todo, workers, desc, progress)
+    return [load_unit(s) for s in specs]
+
+
+def _run_on_processes(todo: list[dict[str, Any]], workers: int | None, desc: str,
+                      progress: bool) -> None:
+    from concurrent.futures.process import BrokenProcessPool
+
+    from tqdm import tqdm
+
+    from elegant_mj.errors import SimulationError
+
+    bar = tqdm(total=len(todo), desc=desc, unit="run", disable=not progress, dynamic_ncols=True)
+    try:
+        with ProcessPoolExecutor(max_workers=workers) as ex:
+            futures = {ex.submit(run_unit, s): s for s in todo}
+            for fut in as_completed(futures):
+                try:
+                    fut.result()
+                except BrokenProcessPool:
+                    raise SimulationError(
+                        f"a worker process died while running {futures[fut]['name']}; "
+                        "finished runs are saved, continue with --resume") from None
+                bar.update(1)
+    finally:
+        bar.close()

@@ -1,0 +1,45 @@
+"""The compiled loop steps MuJoCo exactly as a Python loop over `mujoco.mj_step` does."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from controllers.stepper import controller_step
+from elegant_mj import sensing as S
+from elegant_mj.trial import TrialRunner
+
+
+def test_compiled_loop_matches_python_loop_bit_for_bit(cfg, params):
+    runner = TrialRunner(cfg, params)
+    d0 = 6.3
+    res = runner.run(d0)
+    q_compiled = runner.physics.data.qpos.copy()
+    w_compiled = runner.weights.copy()
+
+    ref = TrialRunner(cfg, params)
+    ph, st = ref.physics, ref.stepper
+    ph.reset_trial(d0)
+    st.reset()
+    m, d = ph.model.ptr, ph.data.ptr
+    ts = np.zeros(S.N_TS)
+    ff = np.zeros(S.MAX_FOOTFALLS)
+    rf = np.zeros((S.MAX_REFLEXES, 3))
+    S.monitor_reset(ts, d.sensordata, ph.idx, ph.tp)
+    reflex = 0
+    steps = 0
+    while True:
+        down = S.foot_down(d.sensordata, ph.idx, ph.tp[S.TP_TOP_NZ])
+        lift = controller_step(st.p, st.s, st.stm, st.act_trace, st.w,
+                               d.sensordata[ph.idx[S.I_RANGE]], down, reflex, 0.0)
+        d.ctrl[ph.muscle_id] = lift
+        d.ctrl[ph.belt_id] = S.belt_command(d.sensordata, ph.idx, ph.tp)
+        mujoco.mj_step(m, d)
+        steps += 1
+        reflex = S.monitor_step(d.sensordata, d.act_dot, ph.idx, ph.tp, ts, ff, rf)
+        if ts[S.TS_OUTCOME] != 0:
+            break
+    assert steps == res.physics_steps
+    assert np.array_equal(d.qpos, q_compiled)
+    assert np.array_equal(st.w, w_compiled)
+    assert list(ff[: int(ts[S.TS_N_FOOTFALLS])]) == res.footfalls
