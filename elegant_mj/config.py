@@ -28,8 +28,10 @@ class ModelConfig:
     """Metres per paper unit u. 0.05 m makes the hip 0.30 m high: a cat-sized hindlimb."""
     timestep: float = 0.002
     """MuJoCo step, s. The controller is stepped every physics step with this dt."""
-    tau_flex: float = 0.05
-    """Muscle time constant of eq. 1, s (paper: 5.0, read here as 5 Euler steps of 0.01 s)."""
+    tau_flex: float = 0.03
+    """Muscle time constant of eq. 1, s (paper: 5.0 = 5 Euler steps of 0.01 s = 0.05 s of lag
+    from Lift to foot height). The servo and stance preload add about 0.03 s of their own, so
+    0.03 s here gives the paper's total Lift-to-foot lag (docs/MODEL_DEVIATIONS.md)."""
     belt_speed: float = 4.0
     """Belt speed toward the leg while the foot is in the air, u/s (the paper's dx/dt = 4 F)."""
     belt_force_limit: float = 5.0
@@ -69,17 +71,20 @@ class ControllerConfig:
     """Range-encoder cells N (paper: not given; Fig. 7 shows indices up to about 30)."""
     cell_width: float = 0.1
     """Width of one range cell, nominal strides S (paper: 0.1)."""
-    learning_rate: float = 0.5
+    learning_rate: float = 0.3
     """a_act of eq. 7 (paper: 0.0005). Calibrated by `experiments/calibrate_learning.py`."""
-    epsilon: float = 1.0
-    """epsilon of eq. 7 (paper: 0.1). Calibrated by `experiments/calibrate_learning.py`."""
+    epsilon: float = 1.5
+    """epsilon of eq. 7 (paper: 0.1). Calibrated by `experiments/calibrate_learning.py`:
+    a larger epsilon keeps the rule from feeding only the weights that are already large."""
     trace_source: str = "stm"
     """What the eligibility trace of eq. 4 follows: "stm" (x_STM, default) or "synapse"
     (s_i = w_i x_STM, the paper's literal eq. 4, which never leaves 0 from w = 0)."""
     peak_height: float = 1.0
     """Peak foot height at the largest bl without the lift reflex, u. Sets the Lift amplitude."""
     lift_reflex_height: float = 2.0
-    """Peak foot height of a swing started within `lift_reflex_range` of the obstacle, u."""
+    """Peak foot height of a swing started within `lift_reflex_range` of the obstacle, u
+    (MODEL.md: 1.5). 2.0 gives the physical leg a clearance window at scale 1.2 about as wide
+    as the kinematic model's; at 1.5 it is 0.10 S (experiments/clearance_window.py)."""
     lift_reflex_range: float = 1.0
     """Range below which the lift reflex fires at burst onset, S."""
     pp_lift_height: float = 2.5

@@ -29,9 +29,9 @@
         <body name="shank" pos="0 0 -0.15">
           <joint name="knee" range="-2.6 0"/>
           <site name="knee" size="0.004"/>
-          <geom name="shank" type="capsule" fromto="0 0 0 0 0 -0.1462" size="0.003" mass="0.07"/>
+          <geom name="shank" type="capsule" fromto="0 0 0 0 0 -0.1482" size="0.002" mass="0.07"/>
           <!-- The sphere dips 0.2 mm into the belt at q = 0, so foot-belt contact is found in stance. -->
-          <geom name="foot" type="sphere" pos="0 0 -0.1462" size="0.004" mass="0.03"/>
+          <geom name="foot" type="sphere" pos="0 0 -0.1482" size="0.002" mass="0.03"/>
           <site name="foot" pos="0 0 -0.15" size="0.003"/>
         </body>
       </body>

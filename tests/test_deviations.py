@@ -1,0 +1,102 @@
+"""Each default that departs from the paper (docs/MODEL_DEVIATIONS.md), shown by a test."""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import pytest
+
+from controllers import REFLEX_PP, ElegantStepper, StepperParams
+from elegant_mj.calibration import calibrate, params_for
+from elegant_mj.config import paper_preset
+from elegant_mj.runner import learn
+from elegant_mj.trial import TrialRunner
+
+
+def test_paper_tau_flex_never_lets_the_foot_down():
+    """tau_FLEX = 5 s: the foot does not come back to the belt within a trial."""
+    cfg = paper_preset()
+    cfg.run.trials = 2
+    recs = []
+    learn(cfg, on_trial=lambda i, r, w: recs.append(r))
+    for r in recs:
+        assert r.outcome == "timeout"
+        assert len(r.footfalls) <= 1  # at most the touchdown right after the first lift-off
+
+
+def _params(**kw):
+    base = dict(dt=0.01, stride_m=0.05, amp=0.7, amp_reflex=0.9, amp_pp=1.1)
+    base.update(kw)
+    return StepperParams(**base)
+
+
+def test_equal_paper_bounds_freeze_bl():
+    st = ElegantStepper(_params(bl_min=0.3, bl_max=0.3), weights=np.ones(40) / np.sqrt(40))
+    for _ in range(300):
+        st.act({"range": 0.1, "foot_down": 1, "reflex": 0})
+        assert st.bl == 0.3
+    st = ElegantStepper(_params(), weights=np.ones(40) / np.sqrt(40))
+    for _ in range(100):
+        st.act({"range": 0.1, "foot_down": 1, "reflex": 0})
+    assert st.bl < 0.25  # the default window lets the BLN act
+
+
+def test_literal_eq4_never_starts_learning():
+    for source, learns in (("synapse", False), ("stm", True)):
+        st = ElegantStepper(_params(trace_synapse=source == "synapse"))
+        for _ in range(60):
+            st.act({"range": 0.1, "foot_down": 1, "reflex": 0})
+        st.act({"range": 0.1, "foot_down": 0, "reflex": REFLEX_PP})
+        assert bool(np.any(st.w)) is learns
+
+
+def test_paper_learning_rate_freezes_the_weights(cfg, calibration):
+    """a_act = 0.0005: after the first event normalises w, later events barely move it."""
+    changes = {}
+    for rate in (0.0005, cfg.controller.learning_rate):
+        c = copy.deepcopy(cfg)
+        c.controller.learning_rate = rate
+        c.run.trials = 25
+        ws: list[np.ndarray] = []
+        learn(c, calibration=calibration, on_trial=lambda i, r, w, ws=ws: ws.append(w.copy()))
+        first = next(i for i, w in enumerate(ws) if np.any(w))
+        changes[rate] = float(np.linalg.norm(ws[-1] - ws[first]))
+    assert changes[0.0005] < 0.01
+    assert changes[cfg.controller.learning_rate] > 0.3
+
+
+def test_range_cells_cover_four_strides(cfg):
+    assert cfg.controller.n_cells * cfg.controller.cell_width == pytest.approx(4.0)
+
+
+def test_results_do_not_depend_on_the_physics_step(cfg):
+    """dt = 2 ms against 1 ms: the same stride (within 1 %), the same footfalls up to the first
+    contact (within 0.05 S), and the same error rate over a grid of starts (within 0.2).
+    Single trials near a window edge can flip; the statistics do not."""
+    out = {}
+    for dt in (0.002, 0.001):
+        c = copy.deepcopy(cfg)
+        c.model.timestep = dt
+        cal = calibrate(c)
+        runner = TrialRunner(c, params_for(c, cal))
+        out[dt] = (cal.stride_m, [runner.run(float(d0)) for d0 in np.linspace(6, 7, 11)])
+    (s2, r2), (s1, r1) = out[0.002], out[0.001]
+    assert s2 == pytest.approx(s1, rel=0.01)
+    for a, b in zip(r2, r1, strict=True):
+        assert a.footfalls[0] == pytest.approx(b.footfalls[0], abs=0.05)
+        assert a.footfalls[1] == pytest.approx(b.footfalls[1], abs=0.05)
+    rate2 = np.mean([r.error for r in r2])
+    rate1 = np.mean([r.error for r in r1])
+    assert abs(rate2 - rate1) <= 0.2
+
+
+def test_lift_reflex_default_widens_the_clearance_window(cfg):
+    from experiments.clearance_window import clearance_window
+
+    widths = {}
+    for h in (1.5, cfg.controller.lift_reflex_height):
+        c = copy.deepcopy(cfg)
+        c.controller.lift_reflex_height = h
+        widths[h] = clearance_window(c, n=41)["window_width_S"]
+    assert widths[cfg.controller.lift_reflex_height] > widths[1.5] + 0.04
