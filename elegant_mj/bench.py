@@ -1,6 +1,9 @@
 """`elegant-mj bench`: throughput figures, measured as ratios within one run.
 
-- bare: `mujoco.mj_step(model, data, nstep)` on the same model and timestep, looping in C;
+- bare: MuJoCo stepping the same model, timestep and trajectory: the controls that the closed
+  loop produced are recorded and replayed open-loop (`kernel.replay_controls`), so that contacts
+  and solver work are the same; `mujoco.mj_step(model, data, nstep)` at constant controls is
+  reported too (`bare_constant_ctrl_*`);
 - closed loop: whole learning trials (physics, sensing, reflexes, controller and learning;
   logging off), the controller stepped every physics step;
 - env: the dm_control environment driven by `ElegantStepper`, if available;
@@ -22,6 +25,41 @@ import numpy as np
 from elegant_mj.calibration import calibrate, params_for
 from elegant_mj.config import Config
 from elegant_mj.trial import TrialRunner, d0_for_trial
+
+
+def _recorded_controls(cfg: Config, cal: Any, trials: int, first: int) -> list[tuple[float,
+                                                                                   np.ndarray]]:
+    """(d0, controls) of closed-loop trials with the default weights-at-zero controller."""
+    from elegant_mj import kernel as K
+
+    rec = TrialRunner(cfg, params_for(cfg, cal), log_every=1)
+    out = []
+    v = cfg.model.belt_speed * cfg.model.unit_length
+    for i in range(first, first + trials):
+        d0 = d0_for_trial(cfg, 0, i)
+        f = rec.run(d0).frames
+        assert f is not None
+        down_before = np.concatenate([[1.0], f[:-1, K.F_DOWN]])
+        controls = np.zeros((len(f), rec.physics.model.nu))
+        controls[:, rec.physics.muscle_id] = f[:, K.F_LIFT]
+        controls[:, rec.physics.belt_id] = np.where(down_before > 0, 0.0, -v)
+        out.append((d0, controls))
+    return out
+
+
+def _bare_replay(runner: TrialRunner, recorded: list[tuple[float, np.ndarray]]) -> float:
+    from elegant_mj import kernel as K
+
+    ph = runner.physics
+    m, d = ph.model.ptr, ph.data.ptr
+    steps = 0
+    elapsed = 0.0
+    for d0, controls in recorded:
+        ph.reset_trial(d0)
+        t = time.perf_counter()
+        steps += K.replay_controls(m._address, d._address, d.ctrl, controls)
+        elapsed += time.perf_counter() - t
+    return steps / elapsed
 
 
 def _bare(runner: TrialRunner, steps: int) -> float:
@@ -48,13 +86,16 @@ def run_bench(cfg: Config | None = None, repeats: int = 5, trials: int = 10) -> 
     cal = calibrate(cfg)
     runner = TrialRunner(cfg, params_for(cfg, cal))
     runner.run(6.5)  # compile
-    steps = int(trials * 3500)
-    bare, closed = [], []
+    recorded = _recorded_controls(cfg, cal, trials, 0)
+    steps = int(sum(len(c) for _, c in recorded))
+    bare, bare_const, closed = [], [], []
     extra: dict[str, list[float]] = {}
     extras = _extra_paths(cfg, cal)
-    for r in range(repeats):
-        bare.append(_bare(runner, steps))
-        closed.append(_closed(runner, trials, r * trials))
+    for _ in range(repeats):
+        bare.append(_bare_replay(runner, recorded))
+        bare_const.append(_bare(runner, steps))
+        # A fresh controller each repeat: the very trajectory whose controls `bare` replays.
+        closed.append(_closed(TrialRunner(cfg, params_for(cfg, cal)), trials, 0))
         for name, fn in extras.items():
             extra.setdefault(name, []).append(fn())
     b = statistics.median(bare)
@@ -63,6 +104,7 @@ def run_bench(cfg: Config | None = None, repeats: int = 5, trials: int = 10) -> 
         "model": {"timestep_s": cfg.model.timestep, "nq": runner.physics.model.nq,
                   "scale": cfg.trial.scale},
         "bare_mj_step_steps_per_s": round(b),
+        "bare_constant_ctrl_steps_per_s": round(statistics.median(bare_const)),
         "closed_loop_steps_per_s": round(c),
         "closed_loop_ratio_to_bare": round(c / b, 3),
         "closed_loop_realtime_factor": round(c * cfg.model.timestep, 1),

@@ -73,7 +73,7 @@ class ControllerConfig:
     """Width of one range cell, nominal strides S (paper: 0.1)."""
     learning_rate: float = 0.3
     """a_act of eq. 7 (paper: 0.0005). Calibrated by `experiments/calibrate_learning.py`."""
-    epsilon: float = 1.5
+    epsilon: float = 2.5
     """epsilon of eq. 7 (paper: 0.1). Calibrated by `experiments/calibrate_learning.py`:
     a larger epsilon keeps the rule from feeding only the weights that are already large."""
     trace_source: str = "stm"
@@ -392,9 +392,14 @@ def resolve(preset: str = "default", config_file: str | Path | None = None,
 
 
 def physics_key(cfg: Config) -> str:
-    """Hash of everything that determines the calibration (amplitudes and stride length)."""
+    """Hash of everything that determines the calibration (amplitudes and stride length):
+    the model and CPG fields, and the MJCF files themselves."""
     c = cfg.controller
+    models = Path(__file__).resolve().parent.parent / "models"
+    xml = {p.name: hashlib.sha256(p.read_bytes()).hexdigest()
+           for p in sorted(models.glob("*.xml"))}
     relevant = {
+        "mjcf": xml,
         "model": to_dict(cfg)["model"],
         "controller": {k: getattr(c, k) for k in (
             "period", "softness", "tonic_bl", "bl_max", "peak_height", "lift_reflex_height",

@@ -126,3 +126,18 @@ def run_trial(m_ptr: int, d_ptr: int, sd: np.ndarray, ctrl: np.ndarray, act_dot:
         cycles[n_cycles, C_BELT_X] = sd[idx[S.I_BELT_X]]
         n_cycles += 1
     return k, n_cycles, n_frames
+
+
+@njit(cache=False, nogil=True)
+def replay_controls(m_ptr: int, d_ptr: int, ctrl: np.ndarray, controls: np.ndarray) -> int:
+    """Bare physics: step MuJoCo through a recorded control sequence, nothing else.
+
+    The benchmark's reference: the same compiled harness and trajectory as the closed loop,
+    without sensing, reflexes, controller or learning.
+    """
+    n = controls.shape[0]
+    for k in range(n):
+        for j in range(controls.shape[1]):
+            ctrl[j] = controls[k, j]
+        mj_step(m_ptr, d_ptr)
+    return n

@@ -41,6 +41,8 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--seeds", type=int, default=6)
     ap.add_argument("--trials", type=int, default=150)
     ap.add_argument("--workers", type=int, default=None)
+    ap.add_argument("--seed-offset", type=int, default=100,
+                    help="seeds are offset..offset+seeds-1: disjoint from the experiments' 0..9")
     ap.add_argument("--grid", action="append", default=[],
                     help="key=v1,v2,... (repeatable; the product is swept)")
     ap.add_argument("--set", action="append", default=[], help="fixed key=value overrides")
@@ -50,7 +52,8 @@ def main(argv: list[str] | None = None) -> None:
         key, vals = g.split("=", 1)
         axes.append([f"{key}={v}" for v in vals.split(",")])
     points = [list(p) + args.set for p in itertools.product(*axes)] if axes else [args.set]
-    jobs = [(p, s, args.trials) for p in points for s in range(args.seeds)]
+    seeds = range(args.seed_offset, args.seed_offset + args.seeds)
+    jobs = [(p, s, args.trials) for p in points for s in seeds]
     with ProcessPoolExecutor(args.workers) as ex:
         results = list(ex.map(_one, jobs))
     rows = []
@@ -64,7 +67,8 @@ def main(argv: list[str] | None = None) -> None:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "sweep.json").write_text(json.dumps(rows, indent=2))
-    lines = [f"Sweep: {args.seeds} seeds x {args.trials} trials, scale from config.", "",
+    lines = [f"Sweep: seeds {seeds.start}..{seeds.stop - 1}, {args.trials} trials each, "
+             "scale from config.", "",
              "| setting | median last-error trial | total errors | last-error trials |",
              "|---|---|---|---|"]
     for r in rows:

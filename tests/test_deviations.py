@@ -100,3 +100,31 @@ def test_lift_reflex_default_widens_the_clearance_window(cfg):
         c.controller.lift_reflex_height = h
         widths[h] = clearance_window(c, n=41)["window_width_S"]
     assert widths[cfg.controller.lift_reflex_height] > widths[1.5] + 0.04
+
+
+def _lag_63(tau: float, kinematic: bool) -> float:
+    """Seconds from burst onset (half-amplitude point) until 63 % of the swing's rise."""
+    from elegant_mj import kernel as K
+    from elegant_mj.calibration import _free_runner
+    from elegant_mj.config import Config
+
+    c = Config()
+    c.model.tau_flex = tau
+    f = _free_runner(c, 0.7, 0.5, 1).run(0.0).frames
+    assert f is not None
+    t = f[:, K.F_TIME]
+    if kinematic:  # the paper: foot height follows Flex with no further dynamics
+        x, final = f[:, K.F_FLEX], 0.7
+    else:
+        x, final = f[:, K.F_Q], 0.7 - c.model.stance_preload
+    return float(t[np.argmax(x >= 0.632 * final)])
+
+
+def test_muscle_default_matches_the_papers_lift_to_foot_lag():
+    """The paper's foot follows Flex (tau 0.05 s) instantly. Ours goes through a servo and a
+    stance preload too; tau_FLEX = 0.03 s brings the whole lag back to the paper's."""
+    paper = _lag_63(0.05, kinematic=True)
+    ours = _lag_63(0.03, kinematic=False)
+    literal = _lag_63(0.05, kinematic=False)
+    assert abs(ours - paper) < 0.015
+    assert literal - paper > 0.025
