@@ -90,7 +90,7 @@ def run_bench(cfg: Config | None = None, repeats: int = 5, trials: int = 10) -> 
     steps = int(sum(len(c) for _, c in recorded))
     bare, bare_const, closed = [], [], []
     extra: dict[str, list[float]] = {}
-    extras = _extra_paths(cfg, cal)
+    extras = _extra_paths(cfg, cal, trials)
     for _ in range(repeats):
         bare.append(_bare_replay(runner, recorded))
         bare_const.append(_bare(runner, steps))
@@ -124,7 +124,7 @@ def run_bench(cfg: Config | None = None, repeats: int = 5, trials: int = 10) -> 
     return out
 
 
-def _extra_paths(cfg: Config, cal: Any) -> dict[str, Any]:
+def _extra_paths(cfg: Config, cal: Any, trials: int) -> dict[str, Any]:
     """Other measured paths, registered by modules that may not be installed yet."""
     paths: dict[str, Any] = {}
     try:
@@ -138,7 +138,7 @@ def _extra_paths(cfg: Config, cal: Any) -> dict[str, Any]:
     except ImportError:
         pass
     else:
-        paths.update(bench_logging_paths(cfg, cal))
+        paths.update(bench_logging_paths(cfg, cal, trials=trials))
     return paths
 
 
