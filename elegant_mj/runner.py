@@ -6,8 +6,11 @@ Outputs in the run directory:
 - `trials.jsonl`: one line per trial, flushed as the trial ends;
 - `weights.npy`: the weights after the last finished trial, replaced atomically;
 - `summary.json`: totals, written at the end (and after an interruption).
-A run directory with `trials.jsonl` and `weights.npy` can be resumed: finished trials are kept
-and the run continues from the next one with the same result as an uninterrupted run.
+- `checkpoint.npz`: weights and the number of trials they follow, replaced atomically after the
+  trial's line is flushed; resume trusts it over the other two files.
+A run directory can be resumed: finished trials are kept and the run continues from the next
+one with the same result as an uninterrupted run, whenever it was killed (a line written after
+the last checkpoint is dropped and its trial re-run; it comes out the same).
 """
 
 from __future__ import annotations
@@ -62,6 +65,27 @@ def load_weights(path: str | Path, n_cells: int) -> np.ndarray:
     if not np.all(np.isfinite(w)):
         raise WeightsError(f"weights file {p} contains non-finite values")
     return w
+
+
+def save_checkpoint(path: Path, w: np.ndarray, trials: int) -> None:
+    tmp = path.with_name(path.name + ".tmp.npz")
+    np.savez(tmp, weights=w, trials=np.int64(trials))
+    os.replace(tmp, path)
+
+
+def load_checkpoint(path: Path, n_cells: int) -> tuple[np.ndarray, int] | None:
+    if not path.exists():
+        return None
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            w = np.asarray(z["weights"], dtype=np.float64)
+            n = int(z["trials"])
+    except (ValueError, OSError, KeyError, EOFError) as exc:
+        raise WeightsError(f"checkpoint {path} is corrupt ({exc}); cannot resume") from None
+    if w.shape != (n_cells,) or not np.all(np.isfinite(w)):
+        raise WeightsError(f"checkpoint {path} holds weights of shape {w.shape}, expected "
+                           f"({n_cells},) finite values; cannot resume")
+    return w, n
 
 
 def save_weights(path: Path, w: np.ndarray) -> None:
@@ -126,12 +150,21 @@ def learn(cfg: Config, out: str | Path | None = None, weights: np.ndarray | None
         _write_json(out_dir / "calibration.json", cal.to_dict())
         trials_path = out_dir / "trials.jsonl"
         weights_path = out_dir / "weights.npy"
+        if not resume:
+            (out_dir / "checkpoint.npz").unlink(missing_ok=True)
         if resume:
             records = _read_finished(trials_path)
-            if records:
+            ckpt = load_checkpoint(out_dir / "checkpoint.npz", cfg.controller.n_cells)
+            if ckpt is not None:
+                weights, done = ckpt
+                if done > len(records):
+                    raise WeightsError(f"{trials_path} has {len(records)} trials but the "
+                                       f"checkpoint follows {done}; cannot resume")
+                records = records[:done]
+            elif records:
                 weights = load_weights(weights_path, cfg.controller.n_cells)
-                if records[-1]["trial"] != len(records):
-                    raise WeightsError(f"{trials_path} is not a contiguous run; cannot resume")
+            if records and records[-1]["trial"] != len(records):
+                raise WeightsError(f"{trials_path} is not a contiguous run; cannot resume")
         # Rewrite the finished prefix, dropping any torn line.
         with open(trials_path, "w", encoding="utf-8") as fh:
             for r in records:
@@ -156,6 +189,7 @@ def learn(cfg: Config, out: str | Path | None = None, weights: np.ndarray | None
             if fh is not None and out_dir is not None:
                 fh.write(json.dumps(rec) + "\n")
                 fh.flush()
+                save_checkpoint(out_dir / "checkpoint.npz", runner.weights, i + 1)
                 save_weights(out_dir / "weights.npy", runner.weights)
             if logger is not None:
                 logger.trial(i + 1, res, runner.weights)

@@ -125,7 +125,8 @@ def fig5(err: np.ndarray, path: Path, title: str = "Fig. 5") -> None:
     kernel = np.ones(win) / win
     frac = err.mean(axis=0)
     smooth = np.convolve(frac, kernel, mode="full")[:trials]
-    smooth[: win - 1] = np.cumsum(frac)[: win - 1] / np.arange(1, win)
+    head = min(win - 1, trials)  # runs shorter than the window: a running mean
+    smooth[:head] = np.cumsum(frac)[:head] / np.arange(1, head + 1)
     cum = np.cumsum(err, axis=1)
     a2.plot(x, smooth, color="C3", label=f"fraction of {seeds} seeds in error (10-trial mean)")
     a2.set_ylabel("error rate")
@@ -164,7 +165,9 @@ def run(cfg: Config, out: Path, seeds: int = 10, workers: int | None = None,
     first = json.loads((dirs[0] / "trials.jsonl").read_text().splitlines()[0])
     f3 = fig3(cfg, w0, float(first["d0"]), out / "fig3_trajectories.png")
     lo, hi = cfg.trial.d0_min, cfg.trial.d0_max
-    f4 = fig4(cfg, w0, list(np.linspace(lo, hi, 4)), out / "fig4_burst_modulation.png")
+    # Starts a quarter stride apart: d0 and d0 + 1 S would approach identically.
+    starts = [lo + (hi - lo) * k for k in (0.1, 0.35, 0.6, 0.85)]
+    f4 = fig4(cfg, w0, starts, out / "fig4_burst_modulation.png")
     tail = min(50, cfg.run.trials)
     summary = {
         "experiment": "quick-learning",

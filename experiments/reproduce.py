@@ -1,71 +1,325 @@
-"""`elegant-mj reproduce`: run the paper's experiments and write REPORT.md.
+"""`elegant-mj reproduce`: run the paper's three experiments and write REPORT.md/.html.
 
-Presets: `--quick` (default) uses small sizes that finish in minutes on two cores;
-`--full` uses the paper's sizes.
+Sizes: `--quick` (default) finishes within 3 minutes on two cores; `--full` uses the paper's
+sizes (200 recorded trials per height, heights 0.2-1.4 u, 10 seeds for Experiment 1).
+
+Every unit of work (one learning run) of all three experiments is submitted at once, so one
+pool or one Dask cluster serves the whole reproduction and no core idles between experiments;
+then each experiment's analysis reads the saved runs.
+
+Outputs in `--out`: `results.json` (every number the report states, and the claims),
+`REPORT.md`, `REPORT.html`, one directory per experiment with its figures and runs, and
+`timing.json` (wall time; kept apart so that a resumed run's results equal an uninterrupted
+run's byte for byte).
 """
 
 from __future__ import annotations
 
 import copy
 import json
+import os
+import time
 from pathlib import Path
 from typing import Any
 
-from elegant_mj.config import Config, save_toml
+import numpy as np
 
-QUICK = {"quick_learning": {"seeds": 4, "trials": 120}}
-FULL = {"quick_learning": {"seeds": 10, "trials": 150}}
+from elegant_mj.config import Config, save_toml
+from elegant_mj.errors import ConfigError
+from experiments import report as R
+
+QUICK: dict[str, dict[str, Any]] = {
+    "quick_learning": {"seeds": 4, "trials": 120},
+    "footstep_variance": {"seeds": 2, "trials": 100, "post_trials": 60,
+                          "heights": [0.2, 0.4, 0.6, 0.8, 1.0, 1.2, 1.4],
+                          "baseline_trials": 60, "baseline_seeds": 1},
+    "weights_size": {"seeds": 2, "trials": 120, "scales": [0.6, 1.1, 1.4]},
+}
+FULL: dict[str, dict[str, Any]] = {
+    "quick_learning": {"seeds": 10, "trials": 150},
+    # The paper records (Exp. 2) and snapshots (Exp. 3) "after learning had converged" without
+    # a trial count; 300 training trials leave room for our learning, whose last error in
+    # Experiment 1 comes around trial 80-130, to converge before that.
+    "footstep_variance": {"seeds": 5, "trials": 300, "post_trials": 200,
+                          "heights": [0.2, 0.4, 0.6, 0.8, 1.0, 1.2, 1.4],
+                          "baseline_trials": 200, "baseline_seeds": 2},
+    "weights_size": {"seeds": 6, "trials": 300, "scales": [0.6, 1.1, 1.4]},
+}
+SIZES_ENV = "ELEGANT_MJ_REPRODUCE_SIZES"
+"""JSON overrides of the sizes, e.g. '{"quick_learning": {"seeds": 2}}' (for tests and for
+trying other sizes from the command line; they are recorded in results.json and the report)."""
+
+EXP1_SCALE = 1.2
+DIRS = {"quick_learning": "exp1_quick_learning", "footstep_variance": "exp2_footstep_variance",
+        "weights_size": "exp3_weights_vs_size"}
+_INT_KEYS = ("seeds", "trials", "post_trials", "baseline_trials", "baseline_seeds")
+
+
+def resolve_sizes(full: bool, sizes: dict[str, dict[str, Any]] | None = None) -> dict[str, Any]:
+    """The preset's sizes, overridden by $ELEGANT_MJ_REPRODUCE_SIZES, then by `sizes`."""
+    out = copy.deepcopy(FULL if full else QUICK)
+    layers: list[dict[str, Any]] = []
+    env = os.environ.get(SIZES_ENV)
+    if env:
+        try:
+            layers.append(json.loads(env))
+        except ValueError as exc:
+            raise ConfigError(f"${SIZES_ENV} is not valid JSON: {exc}") from None
+    if sizes:
+        layers.append(sizes)
+    for layer in layers:
+        if not isinstance(layer, dict):
+            raise ConfigError("sizes must map experiment names to dicts")
+        for exp, values in layer.items():
+            if exp not in out or not isinstance(values, dict):
+                raise ConfigError(f"unknown experiment in sizes: {exp!r} "
+                                  f"(choose from {', '.join(out)})")
+            for k, v in values.items():
+                if k not in out[exp]:
+                    raise ConfigError(f"unknown size {exp}.{k} (choose from "
+                                      f"{', '.join(out[exp])})")
+                out[exp][k] = v
+    for exp, values in out.items():
+        for k in _INT_KEYS:
+            if k in values and (not isinstance(values[k], int) or values[k] < 1):
+                raise ConfigError(f"size {exp}.{k} must be a positive integer, got {values[k]!r}")
+        for k in ("heights", "scales"):
+            if k in values and (not values[k] or not all(0.2 <= float(x) <= 1.5
+                                                         for x in values[k])):
+                raise ConfigError(f"size {exp}.{k} must list values in [0.2, 1.5]")
+    return out
+
+
+def _with(cfg: Config, trials: int, scale: float | None = None) -> Config:
+    c = copy.deepcopy(cfg)
+    c.run.trials = int(trials)
+    if scale is not None:
+        c.trial.scale = float(scale)
+    return c
 
 
 def reproduce(cfg: Config, out: Path, full: bool = False, workers: int | None = None,
               backend: str = "process", address: str | None = None,
-              resume: bool = False) -> dict[str, Any]:
-    from experiments import quick_learning
+              resume: bool = False, sizes: dict[str, dict[str, Any]] | None = None,
+              progress: bool = True) -> dict[str, Any]:
+    from tqdm import tqdm
 
-    sizes = FULL if full else QUICK
+    from elegant_mj.calibration import calibrate
+    from experiments import footstep_variance as E2
+    from experiments import quick_learning as E1
+    from experiments import weights_size as E3
+    from experiments.units import is_finished, run_units
+
+    t0 = time.perf_counter()
+    sz = resolve_sizes(full, sizes)
     out.mkdir(parents=True, exist_ok=True)
     save_toml(cfg, out / "config.toml")
-    c1 = copy.deepcopy(cfg)
-    c1.trial.scale = 1.2
-    c1.run.trials = sizes["quick_learning"]["trials"]
-    s1 = quick_learning.run(c1, out / "exp1_quick_learning",
-                            seeds=sizes["quick_learning"]["seeds"], workers=workers,
-                            resume=resume, backend=backend, address=address)
-    results = {"quick_learning": s1, "preset": "full" if full else "quick"}
-    (out / "results.json").write_text(json.dumps(results, indent=2) + "\n")
-    _write_report(out, cfg, results)
+    calibrate(cfg)  # once, before the workers, so that they share the cached calibration
+    if backend == "process":
+        _warm_up(cfg)
+
+    z1, z2, z3 = sz["quick_learning"], sz["footstep_variance"], sz["weights_size"]
+    c1 = _with(cfg, z1["trials"], EXP1_SCALE)
+    c2 = _with(cfg, z2["trials"])
+    c3 = _with(cfg, z3["trials"])
+    d1, d2, d3 = (out / DIRS[k] for k in ("quick_learning", "footstep_variance",
+                                          "weights_size"))
+    p2 = E2.plan(c2, d2, z2["seeds"], z2["heights"], z2["post_trials"], z2["baseline_trials"],
+                 z2["baseline_seeds"])
+    p3 = E3.plan(c3, d3, z3["seeds"], z3["scales"])
+    specs = E1.seed_specs(c1, d1, z1["seeds"]) + E2.all_specs(p2) + E3.all_specs(p3)
+    n_todo = sum(1 for u in specs if not (resume and is_finished(u)))
+    # Longest runs first, so that the pool does not end waiting on one long straggler.
+    by_cost = sorted(specs, key=lambda u: u["config"]["run"]["trials"] + u["post_trials"],
+                     reverse=True)
+    run_units(by_cost, workers=workers, resume=resume, backend=backend, address=address,
+              desc="reproduce: learning runs", progress=progress)
+    t_units = time.perf_counter() - t0
+
+    # Every unit is finished now: the experiments' own `run` only analyses (resume=True).
+    steps = tqdm(total=4, desc="reproduce: analysis", unit="step", disable=not progress,
+                 dynamic_ncols=True)
+    try:
+        for d, c in ((d2, c2), (d3, c3)):
+            d.mkdir(parents=True, exist_ok=True)
+            save_toml(c, d / "config.toml")
+        s1 = E1.run(c1, d1, seeds=z1["seeds"], workers=workers, resume=True, backend=backend,
+                    address=address, progress=False)
+        s1["extra"] = exp1_extras(c1, d1, z1["seeds"])
+        (d1 / "summary.json").write_text(json.dumps(s1, indent=2) + "\n")
+        steps.update(1)
+        s2 = E2.analyse(c2, d2, p2)
+        steps.update(1)
+        s3 = E3.analyse(c3, d3, p3)
+        steps.update(1)
+        results: dict[str, Any] = {
+            "preset": "full" if full else "quick", "sizes": sz,
+            "quick_learning": s1, "footstep_variance": s2, "weights_size": s3}
+        claims = R.all_claims(results)
+        results["claims"] = [c.to_dict() for c in claims]
+        (out / "results.json").write_text(json.dumps(results, indent=2) + "\n")
+        blocks = report_blocks(results, claims, (out / "config.toml").read_text())
+        (out / "REPORT.md").write_text(R.to_markdown(blocks))
+        (out / "REPORT.html").write_text(R.to_html(blocks, "elegant_mj reproduction report"))
+        steps.update(1)
+    finally:
+        steps.close()
+    wall = time.perf_counter() - t0
+    (out / "timing.json").write_text(json.dumps(
+        {"wall_s": round(wall, 2), "learning_runs_s": round(t_units, 2), "backend": backend,
+         "workers": workers, "resumed": resume}, indent=2) + "\n")
+    if progress:
+        print(f"reproduce: {len(specs)} learning runs ({n_todo} run now), {wall:.0f} s; "
+              f"report in {out / 'REPORT.md'}")
     return results
 
 
-def _write_report(out: Path, cfg: Config, results: dict[str, Any]) -> None:
-    s1 = results["quick_learning"]
-    median = s1["median_last_error_trial"]
-    lines = [
-        "# elegant_mj reproduction report",
-        "",
-        f"Preset: **{results['preset']}**. Configuration: `config.toml` in this directory.",
-        "",
-        "## Experiment 1: quick learning (§4.1)",
-        "",
-        f"Scale {s1['scale']}, {s1['seeds']} seeds x {s1['trials']} trials.",
-        "",
-        f"- last-error trial per seed: {s1['last_error_trial']}",
-        f"- median last-error trial: {median}",
-        f"- total errors: {s1['errors_total']} (timeouts {s1['timeouts_total']}, "
-        f"failed {s1['failed_total']})",
-        f"- error rate, first 20 trials: {s1['error_rate_first_20']:.2f}; "
-        f"last 50 trials: {s1['error_rate_last_50']:.2f}",
-        "",
-        "![Fig. 3](exp1_quick_learning/fig3_trajectories.png)",
-        "![Fig. 4](exp1_quick_learning/fig4_burst_modulation.png)",
-        "![Fig. 5](exp1_quick_learning/fig5_errors.png)",
-        "",
-        "## Claims",
-        "",
-        "| claim (paper) | measured here | holds |",
-        "|---|---|---|",
-        f"| §4.1: after some tens of trials (about 40-100), no more errors | median last-error "
-        f"trial {median} of {s1['trials']} | {'yes' if median <= 100 else 'no'} |",
-        "",
+def _warm_up(cfg: Config) -> None:
+    """Compile the closed loop here, once: forked pool workers inherit it instead of each
+    compiling it again (seconds apiece), and the analysis' replays need it anyway."""
+    from elegant_mj.calibration import calibrate, params_for
+    from elegant_mj.trial import TrialRunner
+
+    params = params_for(cfg, calibrate(cfg))
+    params.learn = False
+    TrialRunner(cfg, params).run(cfg.trial.d0_min, max_steps=1)
+
+
+def exp1_extras(cfg: Config, d: Path, seeds: int) -> dict[str, Any]:
+    """Numbers for §4.1 claims that the Experiment 1 summary does not hold."""
+    from experiments import quick_learning as E1
+
+    dirs = [d / f"seed-{s:03d}" for s in range(seeds)]
+    err = E1.error_matrix(dirs, cfg.run.trials)
+    after40 = float(err[:, 40:].mean()) if err.shape[1] > 40 else None
+    w0 = np.load(dirs[0] / "weights.npy")
+    first = json.loads((dirs[0] / "trials.jsonl").read_text().splitlines()[0])
+    d0 = float(first["d0"])
+
+    def min_stride(ff: list[float]) -> float | None:
+        # Strides between consecutive touchdowns that are both before the near face.
+        f = np.array([x for x in ff if x > 0.0])
+        return round(float(np.min(-np.diff(f))), 6) if f.size >= 2 else None
+
+    before = E1.replay(cfg, np.zeros_like(w0), d0, log_every=0)
+    after = E1.replay(cfg, w0, d0, log_every=0)
+    tonic = cfg.controller.tonic_bl
+    peaks, counts = [], []
+    lo, hi = cfg.trial.d0_min, cfg.trial.d0_max
+    # Fig. 4's starts, a quarter stride apart (d0 and d0 + 1 S would approach identically).
+    for x0 in (lo + (hi - lo) * k for k in (0.1, 0.35, 0.6, 0.85)):
+        rel = np.abs(np.array(E1.replay(cfg, w0, float(x0), log_every=0).bl) - tonic) / tonic
+        peaks.append(float(rel.max()) if rel.size else 0.0)
+        counts.append(int(np.sum(rel > 0.02)))
+    return {"error_rate_after_40": None if after40 is None else round(after40, 6),
+            "fig3_d0": d0,
+            "fig3_footfalls_before": [round(x, 4) for x in before.footfalls],
+            "fig3_footfalls_after": [round(x, 4) for x in after.footfalls],
+            "fig3_min_stride_before": min_stride(before.footfalls),
+            "fig3_min_stride_after": min_stride(after.footfalls),
+            "fig4_peak_modulation": round(float(np.median(peaks)), 6),
+            "fig4_modulated_cycles": float(np.median(counts))}
+
+
+def _pm(m: float | None, e: float | None) -> str:
+    if m is None:
+        return "n/a"
+    return f"{m:.3f}" if e is None else f"{m:.3f} ± {e:.3f}"
+
+
+def report_blocks(results: dict[str, Any], claims: list[R.Claim],
+                  config_toml: str) -> list[R.Block]:
+    s1, s2, s3 = (results[k] for k in ("quick_learning", "footstep_variance", "weights_size"))
+    sz = results["sizes"]
+    verdicts = [c.verdict for c in claims]
+    tally = ", ".join(f"{verdicts.count(v)} {v}" for v in ("yes", "partly", "no", "n/a")
+                      if v in verdicts)
+    e1, e2, e3 = DIRS["quick_learning"], DIRS["footstep_variance"], DIRS["weights_size"]
+    b: list[R.Block] = [
+        R.heading("elegant_mj reproduction report", 1),
+        R.para(f"Lewis & Simó (1999), *Elegant Stepping*, reproduced on a physical MuJoCo leg. "
+               f"Preset: **{results['preset']}**. Every number and verdict below is computed "
+               f"from the runs in this directory (`results.json`)."),
+        R.heading("Claims table"),
+        R.para(f"Each claim of the paper's §4.1-4.3, how we test it, what we measured, and "
+               f"whether it holds ({tally}). The criteria are our reading of the paper's words; "
+               f"the thresholds are stated so that they can be disputed."),
+        R.claims_table(claims),
+        R.heading("Sizes"),
+        R.table(["experiment", "sizes"],
+                [[k, ", ".join(f"{kk} = {vv}" for kk, vv in v.items())] for k, v in sz.items()]),
+        R.heading("Experiment 1: quick learning (§4.1)"),
+        R.para(f"Scale {s1['scale']}, start 6-7 S, {s1['seeds']} seeds x {s1['trials']} "
+               f"trials, learning on throughout."),
+        R.bullets([
+            f"last-error trial per seed: {s1['last_error_trial']} "
+            f"(median {s1['median_last_error_trial']})",
+            f"errors per seed: {s1['errors_per_seed']}; timeouts {s1['timeouts_total']}, "
+            f"failed {s1['failed_total']}",
+            f"error rate: first 20 trials {s1['error_rate_first_20']:.2f}, last 50 trials "
+            f"{s1['error_rate_last_50']:.2f}; seeds error-free in their last 50: "
+            f"{s1['seeds_without_errors_in_last_50']} of {s1['seeds']}",
+            f"nominal stride S = {s1['stride_length_m'] * 1000:.1f} mm"]),
+        R.image(f"{e1}/fig3_trajectories.png", "Fig. 3"),
+        R.image(f"{e1}/fig4_burst_modulation.png", "Fig. 4"),
+        R.image(f"{e1}/fig5_errors.png", "Fig. 5"),
+        R.heading("Experiment 2: footstep variance (§4.2)"),
+        R.para(f"Per height, {s2['seeds']} seeds each trained for {s2['trials']} trials, then "
+               f"{s2['post_trials']} more trials recorded with learning off (frozen weights). "
+               f"Footfalls before the obstacle quantised to {s2['quantum']} S, then binned; "
+               f"sample SD per bin and seed, mean ± SD over seeds. Baseline: the unadapted "
+               f"gait (learning rate 0, w = 0), {s2['baseline']['seeds']} seed(s) x "
+               f"{s2['baseline']['trials']} trials per height."),
+        _exp2_table(s2),
+        R.image(f"{e2}/fig6_footstep_sd_surface.png", "Fig. 6"),
+        R.image(f"{e2}/fig6_footstep_sd_lines.png", "Fig. 6, lines"),
+        R.heading("Experiment 3: weights against obstacle size (§4.3)"),
+        R.para(f"{s3['seeds']} seeds x {s3['trials']} trials per scale; the weights after the "
+               f"last trial. Near zero: |w| < {s3['criterion']['zero_w']} (unit-norm weights); "
+               f"windows: cells {s3['criterion']['centres']} ± "
+               f"{s3['criterion']['half_window']}; broad area: >= "
+               f"{s3['criterion']['broad_run']} consecutive near-zero cells in a window."),
+        R.table(["scale", "broad areas (of 3)", "near-zero cells in windows",
+                 "near-zero share inside - outside", "errors in last 50 (per seed)",
+                 "last-error trial (per seed)"],
+                [[f"{ps['scale']}", f"{ps['median_broad_areas']:.1f}",
+                  f"{ps['median_near_zero_in_windows']:.1f}",
+                  f"{ps['median_concentration']:.2f}", str(ps["errors_last_50"]),
+                  str(ps["last_error_trial"])] for ps in s3["per_scale"]]),
+        R.image(f"{e3}/fig7_weights_vs_size.png", "Fig. 7"),
+        R.heading("Method notes"),
+        R.bullets([
+            "A unit of work is one whole learning run (experiment, height or scale, seed); "
+            "all units of the three experiments run as one batch, then each experiment is "
+            "analysed from the saved runs. `--resume` skips finished units and gives this "
+            "same report.",
+            "Experiment 1's Fig. 3 and the stride claim use seed 0's weights and the start of "
+            "its first trial; Fig. 4 uses seed 0's weights from four starts across 6-7 S.",
+            "Experiment 2 records with learning off, so the recorded gait is the trained one "
+            "and not a moving target; the premise row of the claims table says whether "
+            "training had converged. Footfalls are quantised to 0.1 S before binning, as the "
+            "paper measured them; the baseline is the same protocol with the learning rate "
+            "at 0 (w = 0).",
+            "Experiment 3's weights are those after the last training trial. The zero-area "
+            "criterion (thresholds above) is ours: the paper names the areas but no test.",
+            "Verdicts: yes / partly / no against the stated criterion; n/a where the data "
+            "cannot decide (e.g. a run shorter than the trial count the claim names).",
+        ]),
+        R.heading("Configuration"),
+        R.para("The base configuration; each experiment sets `trial.scale`, `run.trials` and "
+               "`run.seed` per run (its directory's `config.toml`, and each run's own)."),
+        R.code(config_toml, "toml"),
     ]
-    (out / "REPORT.md").write_text("\n".join(lines))
+    return b
+
+
+def _exp2_table(s2: dict[str, Any]) -> R.Block:
+    header = (["height (u)"] + [f"SD ({lo},{hi}] S" for lo, hi in s2["bins"]]
+              + ["unadapted SD (0,1] S", "errors in last 50 training trials (per seed)",
+                 "error rate while recording"])
+    rows = []
+    for i, h in enumerate(s2["heights"]):
+        sds = [_pm(m, e) for m, e in zip(s2["sd"][i], s2["sd_spread"][i], strict=True)]
+        rows.append([f"{h:.1f}", *sds, _pm(s2["baseline"]["sd"][i][0], None),
+                     str(s2["training_errors_last_50"][i]), f"{s2['post_error_rate'][i]:.3f}"])
+    return R.table(header, rows)

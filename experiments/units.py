@@ -9,6 +9,8 @@ is skipped on resume.
 from __future__ import annotations
 
 import json
+import tomllib
+from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any
@@ -44,12 +46,14 @@ def run_unit(spec: dict[str, Any]) -> dict[str, Any]:
     """Run one unit in this process; returns its summary (also written to `unit.json`)."""
     import numpy as np
 
+    from elegant_mj.mcap_log import optional_logger
     from elegant_mj.runner import learn
     from elegant_mj.trial import TrialRunner, d0_for_trial
 
     cfg = config_of(spec)
     out = Path(spec["dir"])
-    summary = learn(cfg, out, resume=True)
+    with optional_logger(cfg, out / "log.mcap") as logger:  # `experiment --mcap`: one per run
+        summary = learn(cfg, out, resume=True, logger=logger)
     result: dict[str, Any] = {"name": spec["name"], "summary": summary.to_dict()}
     n_post = int(spec.get("post_trials", 0))
     if n_post:
@@ -77,23 +81,59 @@ def load_unit(spec: dict[str, Any]) -> dict[str, Any]:
     return json.loads((Path(spec["dir"]) / "unit.json").read_text())
 
 
+# Files a unit writes that decide its result; MCAP logs and the like are left alone.
+_RUN_FILES = ("unit.json", "post.jsonl", "trials.jsonl", "weights.npy", "summary.json")
+
+
+def _clear_stale(spec: dict[str, Any], resume: bool) -> None:
+    """Make a unit start from scratch unless its directory holds a prefix of this very run.
+
+    `learn(..., resume=True)` inside `run_unit` continues whatever `trials.jsonl` it finds, so
+    a run without `--resume`, or a directory left by another configuration, must not leave
+    old trials behind: they would silently become part of this run.
+    """
+    d = Path(spec["dir"])
+    if resume:
+        try:
+            same = tomllib.loads((d / "config.toml").read_text()) == spec["config"]
+        except (OSError, tomllib.TOMLDecodeError):
+            same = False
+        if same:
+            return
+    for name in _RUN_FILES:
+        (d / name).unlink(missing_ok=True)
+
+
+UnitFn = Callable[[dict[str, Any]], dict[str, Any]]
+
+
 def run_units(specs: list[dict[str, Any]], workers: int | None = None, resume: bool = True,
               backend: str = "process", address: str | None = None, desc: str = "runs",
-              progress: bool = True) -> list[dict[str, Any]]:
-    """Run every unfinished unit; return all units' results in the order of `specs`."""
+              progress: bool = True, fn: UnitFn = run_unit) -> list[dict[str, Any]]:
+    """Run every unfinished unit; return all units' results in the order of `specs`.
+
+    `fn` runs one unit (default `run_unit`); tests pass a stand-in to simulate crashes.
+    """
     todo = [s for s in specs if not (resume and is_finished(s))]
+    for s in todo:
+        _clear_stale(s, resume)
     if todo:
         if backend == "dask":
             from experiments.dask_backend import run_on_dask
 
-            run_on_dask(todo, workers=workers, address=address, desc=desc, progress=progress)
+            run_on_dask(todo, workers=workers, address=address, desc=desc, progress=progress,
+                        fn=fn)
+        elif backend == "process":
+            _run_on_processes(todo, workers, desc, progress, fn)
         else:
-            _run_on_processes(todo, workers, desc, progress)
+            from elegant_mj.errors import ConfigError
+
+            raise ConfigError(f"unknown backend {backend!r} (choose process or dask)")
     return [load_unit(s) for s in specs]
 
 
 def _run_on_processes(todo: list[dict[str, Any]], workers: int | None, desc: str,
-                      progress: bool) -> None:
+                      progress: bool, fn: UnitFn = run_unit) -> None:
     from concurrent.futures.process import BrokenProcessPool
 
     from tqdm import tqdm
@@ -101,16 +141,27 @@ def _run_on_processes(todo: list[dict[str, Any]], workers: int | None, desc: str
     from elegant_mj.errors import SimulationError
 
     bar = tqdm(total=len(todo), desc=desc, unit="run", disable=not progress, dynamic_ncols=True)
+    done = 0
+    ex = ProcessPoolExecutor(max_workers=workers)
     try:
-        with ProcessPoolExecutor(max_workers=workers) as ex:
-            futures = {ex.submit(run_unit, s): s for s in todo}
-            for fut in as_completed(futures):
-                try:
-                    fut.result()
-                except BrokenProcessPool:
-                    raise SimulationError(
-                        f"a worker process died while running {futures[fut]['name']}; "
-                        "finished runs are saved, continue with --resume") from None
-                bar.update(1)
+        futures = {ex.submit(fn, s): s for s in todo}
+        for fut in as_completed(futures):
+            try:
+                fut.result()
+            except BrokenProcessPool:
+                # The pool cannot tell which unit's process died; every unfinished unit
+                # fails with it, so name the count, not a culprit.
+                raise SimulationError(
+                    f"a worker process died (killed, out of memory or a crash in native "
+                    f"code) with {len(todo) - done} of {len(todo)} runs unfinished; "
+                    f"finished runs are saved, continue with --resume") from None
+            done += 1
+            bar.update(1)
+    except BaseException:
+        # On an error or an interrupt, drop the queued units at once (the default shutdown
+        # would run them all first); running ones finish and are saved for --resume.
+        ex.shutdown(wait=True, cancel_futures=True)
+        raise
     finally:
+        ex.shutdown(wait=True)
         bar.close()

@@ -109,11 +109,20 @@ def test_resume_continues_identically(tmp_path, cfg, calibration):
     c2 = copy.deepcopy(c)
     c2.run.trials = 3
     learn(c2, tmp_path / "part", calibration=calibration)
+    full = (tmp_path / "full" / "trials.jsonl").read_text()
     with open(tmp_path / "part" / "trials.jsonl", "a") as fh:
         fh.write('{"trial": 4, "d0"')  # a torn line from a kill mid-write
     learn(c, tmp_path / "part", resume=True, calibration=calibration)
-    full = (tmp_path / "full" / "trials.jsonl").read_text()
     assert (tmp_path / "part" / "trials.jsonl").read_text() == full
+    # Killed after a trial's line was flushed but before its weights were saved: the line is
+    # ahead of the checkpoint, so resume drops it and re-runs that trial.
+    c3 = copy.deepcopy(c)
+    c3.run.trials = 4
+    learn(c3, tmp_path / "ahead", calibration=calibration)
+    lines = full.splitlines(keepends=True)
+    (tmp_path / "ahead" / "trials.jsonl").write_text("".join(lines[:5]))  # one line too many
+    learn(c, tmp_path / "ahead", resume=True, calibration=calibration)
+    assert (tmp_path / "ahead" / "trials.jsonl").read_text() == full
     assert np.array_equal(np.load(tmp_path / "full" / "weights.npy"),
                           np.load(tmp_path / "part" / "weights.npy"))
 

@@ -1,0 +1,187 @@
+"""Experiment 3, learned weights against obstacle size (§4.3, Fig. 7).
+
+One learning run per (scale, seed) at scales 0.6, 1.1 and 1.4; the weights after the last
+trial are the paper's "snapshot of the learned weights".
+
+The paper's claims are about "broad areas in which no correction takes place" centred about
+cell indices 5, 15 and 25, which shrink with size. We make that measurable:
+- a cell is *near zero* when |w_i| < ZERO_W (weights have unit norm once learning starts; 40
+  equal weights would each be 0.16);
+- the *window* of a centre c is cells c-HALF_WINDOW .. c+HALF_WINDOW;
+- a window holds a *broad zero-correction area* when it holds a run of at least BROAD_RUN
+  consecutive near-zero cells;
+- *concentration*: the near-zero fraction inside the windows minus that of the other cells
+  up to the last window (a zone must stand out, not be the whole vector).
+Each is computed per seed and summarised by the median over seeds.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+
+from elegant_mj.calibration import calibrate
+from elegant_mj.config import Config, save_toml
+from experiments.units import run_units, unit_spec
+
+SCALES = (0.6, 1.1, 1.4)
+CENTRES = (5, 15, 25)
+HALF_WINDOW = 3
+ZERO_W = 0.05
+BROAD_RUN = 3
+TAIL = 50
+"""Trials at the end of a run in which "perfect performance" (no error) is judged."""
+CRITERION = {"zero_w": ZERO_W, "centres": list(CENTRES), "half_window": HALF_WINDOW,
+             "broad_run": BROAD_RUN, "tail": TAIL}
+
+
+def plan(cfg: Config, out: Path, seeds: int,
+         scales: list[float] | tuple[float, ...] = SCALES) -> dict[str, Any]:
+    rows = []
+    for sc in scales:
+        row = []
+        for s in range(seeds):
+            c = copy.deepcopy(cfg)
+            c.trial.scale = float(sc)
+            c.run.seed = s
+            row.append(unit_spec(c, out, f"s{sc:.1f}-seed-{s:03d}"))
+        rows.append(row)
+    return {"scales": [float(s) for s in scales], "runs": rows}
+
+
+def all_specs(p: dict[str, Any]) -> list[dict[str, Any]]:
+    return [s for row in p["runs"] for s in row]
+
+
+def _longest_run(mask: np.ndarray) -> int:
+    best = cur = 0
+    for v in mask:
+        cur = cur + 1 if v else 0
+        best = max(best, cur)
+    return best
+
+
+def zero_zones(w: np.ndarray, centres: tuple[int, ...] = CENTRES,
+               half: int = HALF_WINDOW, thr: float = ZERO_W) -> dict[str, Any]:
+    """Near-zero structure of one weight vector around the given centres."""
+    near = np.abs(np.asarray(w, dtype=float)) < thr
+    n = near.size
+    inside = np.zeros(n, dtype=bool)
+    per: list[dict[str, int]] = []
+    for c in centres:
+        lo, hi = max(0, c - half), min(n, c + half + 1)
+        inside[lo:hi] = True
+        win = near[lo:hi]
+        per.append({"centre": c, "near_zero": int(win.sum()), "longest_run": _longest_run(win),
+                    "broad": int(_longest_run(win) >= BROAD_RUN)})
+    last = min(n, max(centres) + half + 1)
+    outside = ~inside[:last]
+    in_frac = float(near[inside].mean()) if inside.any() else float("nan")
+    out_frac = float(near[:last][outside].mean()) if outside.any() else float("nan")
+    return {"windows": per, "near_zero_in_windows": int(sum(p["near_zero"] for p in per)),
+            "broad_areas": int(sum(p["broad"] for p in per)),
+            "inside_fraction": round(in_frac, 6), "outside_fraction": round(out_frac, 6),
+            "concentration": round(in_frac - out_frac, 6),
+            "all_zero": bool(np.all(np.asarray(w) == 0.0))}
+
+
+def _errors(path: Path) -> list[int]:
+    return [int(json.loads(line)["error"]) for line in path.read_text().splitlines()
+            if line.strip()]
+
+
+def scale_summary(scale: float, weights: list[np.ndarray], errors: list[list[int]],
+                  tail: int = TAIL) -> dict[str, Any]:
+    """One scale's numbers from its seeds' final weights and per-trial error flags."""
+    W = np.array(weights, dtype=float)
+    zones = [zero_zones(w) for w in W]
+    tail_err = [int(sum(e[-min(tail, len(e)):])) for e in errors]
+    last_err = [max((i + 1 for i, v in enumerate(e) if v), default=0) for e in errors]
+    tail_n = min(tail, max(len(e) for e in errors))
+    return {
+        "scale": scale,
+        "w_mean": [round(float(x), 6) for x in W.mean(axis=0)],
+        "w_sd": [round(float(x), 6) for x in (W.std(axis=0, ddof=1) if len(W) > 1
+                                              else np.zeros(W.shape[1]))],
+        "zones_per_seed": zones,
+        "median_near_zero_in_windows": float(np.median(
+            [z["near_zero_in_windows"] for z in zones])),
+        "median_broad_areas": float(np.median([z["broad_areas"] for z in zones])),
+        "median_concentration": float(np.median([z["concentration"] for z in zones])),
+        "seeds_all_zero": int(sum(z["all_zero"] for z in zones)),
+        "errors_last_50": tail_err,
+        "tail": tail_n,
+        "error_rate_last_50": round(float(np.sum(tail_err)) / (tail_n * len(errors)), 6),
+        "seeds_with_errors_last_50": int(sum(1 for x in tail_err if x > 0)),
+        "last_error_trial": last_err,
+        "errors_total": [int(sum(e)) for e in errors],
+    }
+
+
+def analyse(cfg: Config, out: Path, p: dict[str, Any]) -> dict[str, Any]:
+    per_scale, weights = [], []
+    for sc, row in zip(p["scales"], p["runs"], strict=True):
+        ws = [np.load(Path(spec["dir"]) / "weights.npy") for spec in row]
+        errs = [_errors(Path(spec["dir"]) / "trials.jsonl") for spec in row]
+        per_scale.append(scale_summary(sc, ws, errs))
+        weights.append(np.array(ws))
+    summary: dict[str, Any] = {
+        "experiment": "weights-vs-size",
+        "scales": p["scales"],
+        "seeds": len(p["runs"][0]),
+        "trials": cfg.run.trials,
+        "criterion": CRITERION,
+        "per_scale": per_scale,
+        "figures": ["fig7_weights_vs_size.png"],
+    }
+    fig7(summary, weights, out / summary["figures"][0])
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    return summary
+
+
+def fig7(s: dict[str, Any], weights: list[np.ndarray], path: Path) -> None:
+    n = len(s["per_scale"])
+    fig, axes = plt.subplots(n, 1, figsize=(8, 2.4 * n + 0.6), sharex=True, squeeze=False)
+    for ax, ps, W, letter in zip(axes[:, 0], s["per_scale"], weights, "ABCDEFG", strict=False):
+        idx = np.arange(W.shape[1])
+        for c in CENTRES:
+            ax.axvspan(c - HALF_WINDOW - 0.5, c + HALF_WINDOW + 0.5, color="C2", alpha=0.08)
+        for w in W:
+            ax.plot(idx, w, color="0.6", lw=0.6)
+        m, e = np.array(ps["w_mean"]), np.array(ps["w_sd"])
+        ax.fill_between(idx, m - e, m + e, color="C0", alpha=0.25, step="mid")
+        ax.step(idx, m, where="mid", color="C0", lw=1.8, label=f"mean of {len(W)} seeds (± SD)")
+        ax.axhspan(-ZERO_W, ZERO_W, color="k", alpha=0.07)
+        ax.axhline(0, color="k", lw=0.6)
+        ax.set_ylabel("w")
+        ax.set_title(f"({letter}) scale {ps['scale']}: median {ps['median_broad_areas']:.0f} "
+                     f"broad zero areas, {ps['median_near_zero_in_windows']:.0f} near-zero "
+                     f"cells in windows; errors in last {ps['tail']}: {ps['errors_last_50']}",
+                     fontsize=8)
+        ax.legend(fontsize=7, loc="upper right")
+    axes[-1, 0].set_xlabel("weight (range cell) index; cell i = distance [0.1 i, 0.1 (i+1)) S")
+    fig.suptitle("Fig. 7: learned weights against obstacle size (grey: seeds; green: windows "
+                 f"around {', '.join(map(str, CENTRES))}; band: |w| < {ZERO_W})", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def run(cfg: Config, out: Path, seeds: int = 5, workers: int | None = None,
+        resume: bool = False, backend: str = "process", address: str | None = None,
+        progress: bool = True, scales: list[float] | tuple[float, ...] = SCALES) -> dict[str, Any]:
+    out.mkdir(parents=True, exist_ok=True)
+    save_toml(cfg, out / "config.toml")
+    calibrate(cfg)
+    p = plan(cfg, out, seeds, scales)
+    run_units(all_specs(p), workers=workers, resume=resume, backend=backend, address=address,
+              desc="weights-vs-size", progress=progress)
+    return analyse(cfg, out, p)
