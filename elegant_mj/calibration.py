@@ -18,6 +18,7 @@ import numpy as np
 
 from elegant_mj import kernel as K
 from elegant_mj.config import Config, physics_key
+from elegant_mj.errors import SimulationError
 from elegant_mj.trial import TrialRunner, stepper_params
 
 CALIBRATION_CYCLES = 12
@@ -117,12 +118,17 @@ def calibrate(cfg: Config, use_cache: bool = True) -> Calibration:
             pass  # a corrupt cache entry is recomputed
     c = cfg.controller
     notes: list[str] = []
-    amp = _bisect_amp(cfg, c.peak_height, c.bl_max, notes)
-    amp_reflex = _bisect_amp(cfg, c.lift_reflex_height, c.bl_max, notes)
-    amp_pp = _bisect_amp(cfg, c.pp_lift_height, c.bl_max, notes)
-    stride, stride_sd = measure_stride(cfg, amp)
+    try:
+        amp = _bisect_amp(cfg, c.peak_height, c.bl_max, notes)
+        amp_reflex = _bisect_amp(cfg, c.lift_reflex_height, c.bl_max, notes)
+        amp_pp = _bisect_amp(cfg, c.pp_lift_height, c.bl_max, notes)
+        stride, stride_sd = measure_stride(cfg, amp)
+    except SimulationError as exc:
+        raise SimulationError(f"calibration failed: {exc}".replace(
+            " of a trial starting 0.000 S from the obstacle", " on the obstacle-free belt")
+            + "; check the model.* settings") from None
     if stride <= 0.0:
-        raise ValueError("calibration measured no belt travel per cycle")
+        raise SimulationError("calibration measured no belt travel per cycle; check model.*")
     probe = _free_runner(cfg, amp, c.bl_max, 1)
     cal = Calibration(
         key=key, amp=amp, amp_reflex=amp_reflex, amp_pp=amp_pp, stride_m=stride,

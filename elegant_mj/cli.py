@@ -193,6 +193,16 @@ COMMANDS = {"learn": _cmd_learn, "experiment": _cmd_experiment, "reproduce": _cm
             "model": _cmd_model, "bench": _cmd_bench, "rollout": _cmd_rollout, "log": _cmd_log}
 
 
+def _quiet_mujoco_warnings() -> None:
+    """dm_control logs MuJoCo's warnings through absl; a diverging run is reported once, as
+    the one-line error, not also as a log record."""
+    try:
+        from absl import logging as absl_logging
+    except ImportError:  # pragma: no cover - absl comes with dm_control
+        return
+    absl_logging.set_verbosity(absl_logging.ERROR)
+
+
 def _sigterm(signum: int, frame: object) -> None:
     raise KeyboardInterrupt
 
@@ -203,6 +213,7 @@ def main(argv: list[str] | None = None) -> int:
     except SystemExit as exc:  # argparse: --help, or a one-line usage error
         return int(exc.code or 0) if not isinstance(exc.code, str) else 2
     signal.signal(signal.SIGTERM, _sigterm)
+    _quiet_mujoco_warnings()
     try:
         COMMANDS[args.command](args)
     except ElegantError as exc:

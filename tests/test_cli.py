@@ -36,6 +36,7 @@ def _one_line_error(capsys, code: int, needle: str) -> None:
     (["--set", "controller.no_such_key=1"], "controller.no_such_key"),
     (["--set", "controller.epsilon=abc"], "controller.epsilon"),
     (["--scale", "abc"], "not a number"),
+    (["--set", "model.servo_kp=100000", "--set", "model.timestep=0.01"], "diverged"),
 ])
 def test_bad_arguments(args, needle, tmp_path, capsys):
     code = main(["learn", "--out", str(tmp_path / "run"), "--quiet", *args])
