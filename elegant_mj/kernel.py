@@ -63,10 +63,15 @@ def run_trial(m_ptr: int, d_ptr: int, sd: np.ndarray, ctrl: np.ndarray, act_dot:
               tp: np.ndarray, ts: np.ndarray, p: np.ndarray, s: np.ndarray, stm: np.ndarray,
               trace_act: np.ndarray, w: np.ndarray, noise: np.ndarray, footfalls: np.ndarray,
               reflexes: np.ndarray, cycles: np.ndarray, frames: np.ndarray, log_every: int,
-              max_steps: int, muscle: int, belt: int, knee_adr: int) -> tuple[int, int, int]:
-    """Run one trial from the current MuJoCo state. Returns (steps, cycles, frames) written.
+              max_steps: int, muscle: int, belt: int, knee_adr: int,
+              extra_steps: int) -> tuple[int, int, int, int, int, int]:
+    """Run one trial from the current MuJoCo state.
 
-    `ts[TS_OUTCOME]` holds the outcome; a non-finite state stops the loop with outcome -1.
+    Returns (steps, cycles, frames, footfalls, reflexes, steps_at_end): counts written, and the
+    step at which the trial ended. With `extra_steps` > 0 the leg walks on that many steps after
+    the trial's end (for figures of what follows); the counts of footfalls and reflexes, and
+    the outcome, are those at the end. `ts[TS_OUTCOME]` holds the outcome; a non-finite state
+    stops the loop with outcome -1.
     """
     S.monitor_reset(ts, sd, idx, tp)
     reflex = 0
@@ -74,7 +79,11 @@ def run_trial(m_ptr: int, d_ptr: int, sd: np.ndarray, ctrl: np.ndarray, act_dot:
     n_frames = 0
     last_cycle = s[L.S_CYCLE]
     k = 0
-    while k < max_steps:
+    end = -1
+    n_ff_end = 0
+    n_rf_end = 0
+    outcome_end = 0.0
+    while k < max_steps or (end >= 0 and k < end + extra_steps):
         down = S.foot_down(sd, idx, tp[S.TP_TOP_NZ])
         nz = noise[k] if k < noise.shape[0] else 0.0
         lift = controller_step(p, s, stm, trace_act, w, sd[idx[S.I_RANGE]], down, reflex, nz)
@@ -117,15 +126,27 @@ def run_trial(m_ptr: int, d_ptr: int, sd: np.ndarray, ctrl: np.ndarray, act_dot:
             f[F_KNEE] = qpos[knee_adr]
             f[F_REFLEX] = reflex
             n_frames += 1
-        if ts[S.TS_OUTCOME] != S.OUTCOME_RUNNING:
+        if ts[S.TS_OUTCOME] != S.OUTCOME_RUNNING and end < 0:
+            end = k
+            n_ff_end = int(ts[S.TS_N_FOOTFALLS])
+            n_rf_end = int(ts[S.TS_N_REFLEX])
+            outcome_end = ts[S.TS_OUTCOME]
+        if end >= 0 and k >= end + extra_steps:
             break
+    if end < 0:
+        end = k
+        n_ff_end = int(ts[S.TS_N_FOOTFALLS])
+        n_rf_end = int(ts[S.TS_N_REFLEX])
+        outcome_end = ts[S.TS_OUTCOME]
+    if ts[S.TS_OUTCOME] >= 0.0:  # a divergence after the end still counts
+        ts[S.TS_OUTCOME] = outcome_end
     # The cycle in progress, if its burst has ended.
     if s[L.S_BURST_LEN] >= 0 and n_cycles < cycles.shape[0]:
         cycles[n_cycles, C_BL] = s[L.S_BURST_LEN]
         cycles[n_cycles, C_DBL] = s[L.S_BURST_DBL]
         cycles[n_cycles, C_BELT_X] = sd[idx[S.I_BELT_X]]
         n_cycles += 1
-    return k, n_cycles, n_frames
+    return k, n_cycles, n_frames, n_ff_end, n_rf_end, end
 
 
 @njit(cache=False, nogil=True)

@@ -89,27 +89,30 @@ class TrialRunner:
     def weights(self) -> np.ndarray:
         return self.stepper.w
 
-    def run(self, d0: float, max_steps: int | None = None) -> TrialResult:
+    def run(self, d0: float, max_steps: int | None = None, extra_steps: int = 0) -> TrialResult:
+        """One trial from d0. `extra_steps` > 0 walks on after the trial's end, for figures:
+        frames and the per-cycle lists then include what follows; outcome, footfalls, reflexes
+        and physics_steps are those at the end."""
         ph = self.physics
         ph.reset_trial(d0)
         st = self.stepper
         st.reset()
         d = ph.data.ptr
         m = ph.model.ptr
-        steps, n_cycles, n_frames = K.run_trial(
+        _steps, n_cycles, n_frames, n_ff, n_rf, end = K.run_trial(
             m._address, d._address, d.sensordata, d.ctrl, d.act_dot, d.qpos, d.qvel, d.act,
             ph.idx, ph.tp, self._ts, st.p, st.s, st.stm, st.act_trace, st.w, st.noise,
             self._footfalls, self._reflexes, self._cycles, self._frames, self.log_every,
             self.max_steps if max_steps is None else max_steps, ph.muscle_id, ph.belt_id,
-            ph.knee_qpos)
+            ph.knee_qpos, int(extra_steps))
         bad = ph.diverged()
         code = int(self._ts[S.TS_OUTCOME])
         if bad is not None or code < 0:
             raise SimulationError(
                 f"physics diverged ({bad or 'non-finite state'}) at t = {self._ts[S.TS_T]:.3f} s "
                 f"of a trial starting {d0:.3f} S from the obstacle")
-        n_ff = min(int(self._ts[S.TS_N_FOOTFALLS]), S.MAX_FOOTFALLS)
-        n_rf = min(int(self._ts[S.TS_N_REFLEX]), S.MAX_REFLEXES)
+        n_ff = min(n_ff, S.MAX_FOOTFALLS)
+        n_rf = min(n_rf, S.MAX_REFLEXES)
         reflexes = [{"kind": REFLEX_NAMES[int(r[0])], "t": round(float(r[1]), 6),
                      "cycle": int(r[2])} for r in self._reflexes[:n_rf]]
         cyc = self._cycles[:n_cycles]
@@ -120,6 +123,6 @@ class TrialRunner:
             reflexes=reflexes,
             bl=[float(x) for x in cyc[:, K.C_BL]],
             dbl=[float(x) for x in cyc[:, K.C_DBL]],
-            physics_steps=int(steps),
+            physics_steps=int(end),
             frames=self._frames[:n_frames].copy() if self.log_every > 0 else None,
         )

@@ -38,12 +38,29 @@ def seed_specs(cfg: Config, out: Path, seeds: int, prefix: str = "seed") -> list
     return specs
 
 
-def replay(cfg: Config, weights: np.ndarray, d0: float, log_every: int = 5) -> TrialResult:
-    """One trial from d0 with fixed weights (learning off), with frames for plotting."""
+AFTER_CYCLES = 3
+"""Fig. 4 walks on this many CPG periods past the trial's end, to show bl relaxing."""
+
+
+def replay(cfg: Config, weights: np.ndarray, d0: float, log_every: int = 5,
+           after_cycles: float = 0.0) -> TrialResult:
+    """One trial from d0 with fixed weights (learning off), with frames for plotting; with
+    `after_cycles` the leg walks on past the trial's end."""
     params = params_for(cfg, calibrate(cfg))
     params.learn = False
     runner = TrialRunner(cfg, params, weights=weights, log_every=log_every)
-    return runner.run(d0)
+    extra = round(after_cycles * cfg.controller.period / cfg.model.timestep)
+    return runner.run(d0, extra_steps=extra)
+
+
+def relaxation(cfg: Config, res: TrialResult) -> tuple[float, float]:
+    """(peak |bl - T_bl| / T_bl up to the trial's end, the same at the last frame after it)."""
+    f = res.frames
+    assert f is not None and len(f)
+    nominal = cfg.controller.tonic_bl
+    rel = np.abs(f[:, K.F_BL] - nominal) / nominal
+    before = f[:, K.F_TIME] <= res.physics_steps * cfg.model.timestep + 1e-9
+    return float(rel[before].max()), float(rel[-1])
 
 
 def _obstacle_patch(ax: Any, scale: float, stride_u: float) -> None:
@@ -81,16 +98,20 @@ def fig3(cfg: Config, w: np.ndarray, d0: float, path: Path) -> dict[str, Any]:
 def fig4(cfg: Config, w: np.ndarray, d0s: list[float], path: Path) -> dict[str, Any]:
     nominal = cfg.controller.tonic_bl
     fig, ax = plt.subplots(figsize=(8, 3.5))
-    peak = []
+    peak, after = [], []
     for d0 in d0s:
-        res = replay(cfg, w, d0)
+        res = replay(cfg, w, d0, after_cycles=AFTER_CYCLES)
         f = res.frames
         assert f is not None
         rel = np.abs(f[:, K.F_BL] - nominal) / nominal
-        peak.append(float(rel.max()))
+        p, a = relaxation(cfg, res)
+        peak.append(p)
+        after.append(a)
         ax.plot(f[:, K.F_DIST], rel, lw=1.2, label=f"d0 = {d0:.2f} S ({res.outcome}, "
                                                      f"{len(res.reflexes)} reflexes)")
     ax.axvline(0.0, color="0.5", lw=0.8)
+    ax.text(0.0, ax.get_ylim()[1] * 0.95, f" obstacle; {AFTER_CYCLES} cycles walked past it",
+            fontsize=7, va="top")
     ax.set_xlabel("distance of the foot before the obstacle's near face (S)")
     ax.set_ylabel("|bl - bl_nonadaptive| / bl_nominal")
     ax.invert_xaxis()
@@ -99,7 +120,7 @@ def fig4(cfg: Config, w: np.ndarray, d0s: list[float], path: Path) -> dict[str, 
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
-    return {"peak_relative_modulation": peak}
+    return {"peak_relative_modulation": peak, "modulation_after": after}
 
 
 def error_matrix(run_dirs: list[Path], trials: int) -> np.ndarray:

@@ -96,17 +96,21 @@ def claims_quick_learning(s: dict[str, Any]) -> list[Claim]:
         f"shortest stride before learning {_f(sb)} S, after {_f(sa)} S", v))
 
     peak, cyc = ex.get("fig4_peak_modulation"), ex.get("fig4_modulated_cycles")
+    relax = ex.get("fig4_relaxed_fraction")
     if peak is None or cyc is None:
         v = "n/a"
     else:
-        v = _grade(peak >= 0.05 and cyc >= 2, peak >= 0.05)
+        gradual = peak >= 0.05 and cyc >= 2
+        relaxed = relax is not None and relax <= 0.5
+        v = _grade(gradual and relaxed, peak >= 0.05)
     out.append(Claim(
         "§4.1, Fig. 4", "As the robot moves toward the obstacle, the burst length is gradually "
-        "altered (and relaxes after passing it).",
+        "altered, and after passing it relaxes back to its former value.",
         "Fig. 4 replays with seed 0's weights: peak |bl - T_bl| / T_bl >= 0.05, spread over >= 2 "
-        "cycles with > 0.02 (median over starts). Relaxation after the obstacle is not observed: "
-        "a trial ends at the first touchdown beyond it.",
-        f"peak modulation {_f(peak)}, modulated cycles {_f(cyc, 1)}", v))
+        "cycles with > 0.02, and 3 cycles past the obstacle (the leg walks on after the trial's "
+        "end) at most half the peak left (medians over starts; partly: modulated only).",
+        f"peak modulation {_f(peak)}, modulated cycles {_f(cyc, 1)}, left 3 cycles after "
+        f"the obstacle {_f(relax)} of the peak", v))
 
     trials = int(s.get("trials", 0))
     med = s.get("median_last_error_trial")

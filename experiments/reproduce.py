@@ -204,13 +204,16 @@ def exp1_extras(cfg: Config, d: Path, seeds: int) -> dict[str, Any]:
     before = E1.replay(cfg, np.zeros_like(w0), d0, log_every=0)
     after = E1.replay(cfg, w0, d0, log_every=0)
     tonic = cfg.controller.tonic_bl
-    peaks, counts = [], []
+    peaks, counts, relax = [], [], []
     lo, hi = cfg.trial.d0_min, cfg.trial.d0_max
     # Fig. 4's starts, a quarter stride apart (d0 and d0 + 1 S would approach identically).
     for x0 in (lo + (hi - lo) * k for k in (0.1, 0.35, 0.6, 0.85)):
         rel = np.abs(np.array(E1.replay(cfg, w0, float(x0), log_every=0).bl) - tonic) / tonic
         peaks.append(float(rel.max()) if rel.size else 0.0)
         counts.append(int(np.sum(rel > 0.02)))
+        walk_on = E1.replay(cfg, w0, float(x0), log_every=10, after_cycles=E1.AFTER_CYCLES)
+        peak, later = E1.relaxation(cfg, walk_on)
+        relax.append(later / peak if peak > 0 else 0.0)
     return {"error_rate_after_40": None if after40 is None else round(after40, 6),
             "fig3_d0": d0,
             "fig3_footfalls_before": [round(x, 4) for x in before.footfalls],
@@ -218,7 +221,8 @@ def exp1_extras(cfg: Config, d: Path, seeds: int) -> dict[str, Any]:
             "fig3_min_stride_before": min_stride(before.footfalls),
             "fig3_min_stride_after": min_stride(after.footfalls),
             "fig4_peak_modulation": round(float(np.median(peaks)), 6),
-            "fig4_modulated_cycles": float(np.median(counts))}
+            "fig4_modulated_cycles": float(np.median(counts)),
+            "fig4_relaxed_fraction": round(float(np.median(relax)), 6)}
 
 
 def _pm(m: float | None, e: float | None) -> str:

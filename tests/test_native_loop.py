@@ -43,3 +43,13 @@ def test_compiled_loop_matches_python_loop_bit_for_bit(cfg, params):
     assert np.array_equal(d.qpos, q_compiled)
     assert np.array_equal(st.w, w_compiled)
     assert list(ff[: int(ts[S.TS_N_FOOTFALLS])]) == res.footfalls
+
+
+def test_walking_on_after_the_end_keeps_the_trial_record(cfg, params):
+    """`extra_steps` (for Fig. 4) adds frames after the end and changes nothing of the record."""
+    plain = TrialRunner(cfg, params, log_every=10).run(6.6)
+    longer = TrialRunner(cfg, params, log_every=10).run(6.6, extra_steps=1500)
+    assert plain.record(1) == {**longer.record(1), "bl": plain.bl, "dbl": plain.dbl}
+    assert longer.frames is not None and plain.frames is not None
+    assert len(longer.frames) == len(plain.frames) + 150
+    assert np.array_equal(longer.frames[: len(plain.frames)], plain.frames)

@@ -242,14 +242,14 @@ def _verdicts(claims: list[R.Claim]) -> dict[str, str]:
 
 
 def _s1(last: list[int], errs: list[int], after40: float = 0.0,
-        strides: tuple[float, float] = (1.0, 0.8)) -> dict[str, Any]:
+        strides: tuple[float, float] = (1.0, 0.8), relaxed: float = 0.1) -> dict[str, Any]:
     return {"trials": 150, "last_error_trial": last, "median_last_error_trial":
             float(np.median(last)), "errors_per_seed": errs,
             "fig3": {"before_reflexes": 2, "after_reflexes": 0, "before_outcome": "cleared",
                      "after_outcome": "cleared"},
             "extra": {"error_rate_after_40": after40, "fig3_min_stride_before": strides[0],
                       "fig3_min_stride_after": strides[1], "fig4_peak_modulation": 0.3,
-                      "fig4_modulated_cycles": 3.0}}
+                      "fig4_modulated_cycles": 3.0, "fig4_relaxed_fraction": relaxed}}
 
 
 def test_quick_learning_claims_follow_the_data():
@@ -258,6 +258,9 @@ def test_quick_learning_claims_follow_the_data():
                                                 strides=(1.0, 1.2))))
     assert set(good.values()) == {"yes"}
     assert set(bad.values()) - {"yes"} and list(bad.values()).count("no") >= 4
+    stuck = _verdicts(R.claims_quick_learning(_s1([40, 60, 80], [5, 6, 7], relaxed=0.9)))
+    fig4 = [k for k in stuck if "relaxes back" in k]
+    assert fig4 and stuck[fig4[0]] == "partly"  # modulated, but bl never relaxed
 
 
 def _s2(sd: list[list[float]], base: float, heights: list[float] | None = None,
