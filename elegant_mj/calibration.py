@@ -59,7 +59,9 @@ def _free_runner(cfg: Config, amp: float, bl: float, cycles: int) -> TrialRunner
     params = stepper_params(c, amp, amp, amp, 1.0, 0.0)
     params.learn = False
     params.authority = 0.0
-    return TrialRunner(c, params, obstacles=[], log_every=1)
+    runner = TrialRunner(c, params, obstacles=[], log_every=1)
+    runner.context = "on the obstacle-free belt (calibration; check the model.* settings)"
+    return runner
 
 
 def peak_height_u(cfg: Config, amp: float, bl: float) -> float:
@@ -118,15 +120,10 @@ def calibrate(cfg: Config, use_cache: bool = True) -> Calibration:
             pass  # a corrupt cache entry is recomputed
     c = cfg.controller
     notes: list[str] = []
-    try:
-        amp = _bisect_amp(cfg, c.peak_height, c.bl_max, notes)
-        amp_reflex = _bisect_amp(cfg, c.lift_reflex_height, c.bl_max, notes)
-        amp_pp = _bisect_amp(cfg, c.pp_lift_height, c.bl_max, notes)
-        stride, stride_sd = measure_stride(cfg, amp)
-    except SimulationError as exc:
-        raise SimulationError(f"calibration failed: {exc}".replace(
-            " of a trial starting 0.000 S from the obstacle", " on the obstacle-free belt")
-            + "; check the model.* settings") from None
+    amp = _bisect_amp(cfg, c.peak_height, c.bl_max, notes)
+    amp_reflex = _bisect_amp(cfg, c.lift_reflex_height, c.bl_max, notes)
+    amp_pp = _bisect_amp(cfg, c.pp_lift_height, c.bl_max, notes)
+    stride, stride_sd = measure_stride(cfg, amp)
     if stride <= 0.0:
         raise SimulationError("calibration measured no belt travel per cycle; check model.*")
     probe = _free_runner(cfg, amp, c.bl_max, 1)

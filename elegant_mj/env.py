@@ -136,9 +136,10 @@ class ElegantPhysics(LegPhysics):
         """Muscle command (ctrl of actuator `muscle`); MuJoCo clamps it to the ctrlrange."""
         self.ctrl[self.muscle_id] = lift
 
-    def gate_belt(self) -> None:
-        """Belt speed command: toward the leg in swing, 0 in stance (`sensing.belt_command`)."""
-        self.ctrl[self.belt_id] = S.belt_command(self.sd, self.idx, self.tp)
+    def gate_belt(self, down: float) -> None:
+        """Belt speed command from the monitor's stance flag: toward the leg in swing, 0 in
+        stance (`sensing.belt_command`)."""
+        self.ctrl[self.belt_id] = S.belt_command(down, self.tp)
 
     def obstacle_force(self) -> float:
         """Total normal force of foot and shank on the obstacles, N."""
@@ -182,7 +183,7 @@ class ElegantSteppingTask(control.Task):
     def before_step(self, action: Any, physics: ElegantPhysics) -> None:
         self._start_monitor(physics)
         physics.set_lift(_lift_from(action))
-        physics.gate_belt()
+        physics.gate_belt(self.ts[S.TS_DOWN])
 
     def after_step(self, physics: ElegantPhysics) -> None:
         before = self.ts[S.TS_DIST]
@@ -219,7 +220,7 @@ class ElegantSteppingTask(control.Task):
     def get_observation(self, physics: ElegantPhysics) -> OrderedDict[str, np.ndarray]:
         self._start_monitor(physics)
         out = np.empty((len(OBSERVATION_KEYS), 1))
-        _observe(physics.sd, physics.act, physics.idx, physics.tp, self.ts, out)
+        _observe(physics.sd, physics.act, physics.idx, self.ts, out)
         # Rows of one fresh array: each value is its own (1,) array, allocated once per step.
         return OrderedDict(zip(OBSERVATION_KEYS, out, strict=True))
 
@@ -268,16 +269,17 @@ class ElegantSteppingTask(control.Task):
 
 
 @njit
-def _observe(sd: np.ndarray, act: np.ndarray, idx: np.ndarray, tp: np.ndarray, ts: np.ndarray,
+def _observe(sd: np.ndarray, act: np.ndarray, idx: np.ndarray, ts: np.ndarray,
              out: np.ndarray) -> None:
-    """Fill `out` (rows in OBSERVATION_KEYS order) from sensordata and the monitor state."""
+    """Fill `out` (rows in OBSERVATION_KEYS order) from sensordata and what the monitor sensed
+    this step (stance, contact force, reflex)."""
     out[0, 0] = sd[idx[S.I_RANGE]]
     out[1, 0] = sd[idx[S.I_FOOT_Z]]
     out[2, 0] = sd[idx[S.I_Q]]
     out[3, 0] = sd[idx[S.I_QDOT]]
     out[4, 0] = act[0]
-    out[5, 0] = S.foot_down(sd, idx, tp[S.TP_TOP_NZ])
-    out[6, 0] = S.obstacle_contact(sd, idx)[1]
+    out[5, 0] = ts[S.TS_DOWN]
+    out[6, 0] = ts[S.TS_OBS_FORCE]
     out[7, 0] = ts[S.TS_REFLEX]
 
 

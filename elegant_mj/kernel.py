@@ -57,6 +57,39 @@ C_BELT_X = 2
 N_CYCLE_FIELDS = 3
 
 
+@njit(cache=True, nogil=True)
+def write_frame(f: np.ndarray, sd: np.ndarray, act: np.ndarray, qpos: np.ndarray,
+                idx: np.ndarray, ts: np.ndarray, knee_adr: int, lift: float) -> None:
+    """One logged frame's physics and monitor fields, after a physics step and `monitor_step`.
+    The batch loop and the dm_control rollout recorder both write frames with it."""
+    f[F_TIME] = ts[S.TS_T]
+    f[F_Q] = sd[idx[S.I_Q]]
+    f[F_QDOT] = sd[idx[S.I_QDOT]]
+    f[F_FLEX] = act[0]
+    f[F_FOOT_Z] = sd[idx[S.I_FOOT_Z]]
+    f[F_DOWN] = ts[S.TS_DOWN]
+    f[F_BELT_X] = sd[idx[S.I_BELT_X]]
+    f[F_BELT_V] = sd[idx[S.I_BELT_V]]
+    f[F_RANGE] = sd[idx[S.I_RANGE]]
+    f[F_LIFT] = lift
+    f[F_OBS_FORCE] = ts[S.TS_OBS_FORCE]
+    f[F_OBS_FOUND] = ts[S.TS_OBS_FOUND]
+    f[F_DIST] = ts[S.TS_DIST]
+    f[F_KNEE] = qpos[knee_adr]
+    f[F_REFLEX] = ts[S.TS_REFLEX]
+
+
+@njit(cache=True, nogil=True)
+def write_controller_fields(f: np.ndarray, s: np.ndarray) -> None:
+    """The controller's fields of a frame, from its state vector (`ElegantStepper.s`)."""
+    f[F_PHASE] = s[L.S_PHASE]
+    f[F_BL] = s[L.S_BL]
+    f[F_DBL] = s[L.S_DBL]
+    f[F_CELL] = s[L.S_CELL]
+    f[F_LIFT_REFLEX] = s[L.S_LIFT_REFLEX]
+    f[F_PP] = s[L.S_PP_ACTIVE]
+
+
 @njit(cache=False, nogil=True)
 def run_trial(m_ptr: int, d_ptr: int, sd: np.ndarray, ctrl: np.ndarray, act_dot: np.ndarray,
               qpos: np.ndarray, qvel: np.ndarray, act: np.ndarray, idx: np.ndarray,
@@ -79,12 +112,13 @@ def run_trial(m_ptr: int, d_ptr: int, sd: np.ndarray, ctrl: np.ndarray, act_dot:
     n_frames = 0
     last_cycle = s[L.S_CYCLE]
     k = 0
+    limit = max_steps
     end = -1
     n_ff_end = 0
     n_rf_end = 0
     outcome_end = 0.0
-    while k < max_steps or (end >= 0 and k < end + extra_steps):
-        down = S.foot_down(sd, idx, tp[S.TP_TOP_NZ])
+    while k < limit:
+        down = ts[S.TS_DOWN]
         nz = noise[k] if k < noise.shape[0] else 0.0
         lift = controller_step(p, s, stm, trace_act, w, sd[idx[S.I_RANGE]], down, reflex, nz)
         if s[L.S_CYCLE] != last_cycle:
@@ -95,7 +129,7 @@ def run_trial(m_ptr: int, d_ptr: int, sd: np.ndarray, ctrl: np.ndarray, act_dot:
                 cycles[n_cycles, C_BELT_X] = sd[idx[S.I_BELT_X]]
             n_cycles += 1
         ctrl[muscle] = lift
-        ctrl[belt] = S.belt_command(sd, idx, tp)
+        ctrl[belt] = S.belt_command(down, tp)
         mj_step(m_ptr, d_ptr)
         k += 1
         if not (math.isfinite(qpos[0]) and math.isfinite(qvel[0]) and math.isfinite(qpos[2])):
@@ -103,37 +137,16 @@ def run_trial(m_ptr: int, d_ptr: int, sd: np.ndarray, ctrl: np.ndarray, act_dot:
             break
         reflex = S.monitor_step(sd, act_dot, idx, tp, ts, footfalls, reflexes)
         if log_every > 0 and k % log_every == 0 and n_frames < frames.shape[0]:
-            f = frames[n_frames]
-            f[F_TIME] = ts[S.TS_T]
-            f[F_Q] = sd[idx[S.I_Q]]
-            f[F_QDOT] = sd[idx[S.I_QDOT]]
-            f[F_FLEX] = act[0]
-            f[F_FOOT_Z] = sd[idx[S.I_FOOT_Z]]
-            f[F_DOWN] = ts[S.TS_DOWN]
-            f[F_BELT_X] = sd[idx[S.I_BELT_X]]
-            f[F_BELT_V] = sd[idx[S.I_BELT_V]]
-            f[F_RANGE] = sd[idx[S.I_RANGE]]
-            f[F_LIFT] = lift
-            f[F_PHASE] = s[L.S_PHASE]
-            f[F_BL] = s[L.S_BL]
-            f[F_DBL] = s[L.S_DBL]
-            f[F_CELL] = s[L.S_CELL]
-            f[F_LIFT_REFLEX] = s[L.S_LIFT_REFLEX]
-            f[F_OBS_FORCE] = ts[S.TS_OBS_FORCE]
-            f[F_OBS_FOUND] = ts[S.TS_OBS_FOUND]
-            f[F_DIST] = ts[S.TS_DIST]
-            f[F_PP] = s[L.S_PP_ACTIVE]
-            f[F_KNEE] = qpos[knee_adr]
-            f[F_REFLEX] = reflex
+            write_frame(frames[n_frames], sd, act, qpos, idx, ts, knee_adr, lift)
+            write_controller_fields(frames[n_frames], s)
             n_frames += 1
-        if ts[S.TS_OUTCOME] != S.OUTCOME_RUNNING and end < 0:
+        if end < 0 and ts[S.TS_OUTCOME] != S.OUTCOME_RUNNING:
             end = k
+            limit = k + extra_steps
             n_ff_end = int(ts[S.TS_N_FOOTFALLS])
             n_rf_end = int(ts[S.TS_N_REFLEX])
             outcome_end = ts[S.TS_OUTCOME]
-        if end >= 0 and k >= end + extra_steps:
-            break
-    if end < 0:
+    if end < 0:  # stopped by max_steps, or by a non-finite state
         end = k
         n_ff_end = int(ts[S.TS_N_FOOTFALLS])
         n_rf_end = int(ts[S.TS_N_REFLEX])

@@ -716,9 +716,9 @@ class McapRunLogger:
     """One MCAP log for a run of trials or episodes. See the module docstring for the layout.
 
     `learn(cfg, out, logger=...)` calls `trial()` after every trial. Rollouts call `episode()`
-    with frames in the kernel's layout (`FrameRecorder` collects them from a dm_control
-    physics). Always `close()` (or use `with`): the file is valid only once closed, and closing
-    is what `log recover` redoes for a file that was not.
+    with frames in the kernel's layout (`kernel.write_frame` writes them; `rollout.FrameRecorder`
+    collects them from the dm_control environment). Always `close()` (or use `with`): the file
+    is valid only once closed, and closing is what `log recover` redoes for a file that was not.
 
     resume: if `path` already holds a log (an interrupted run being resumed), its trials before
     the first trial logged now are copied into the new file first, so that a resumed run has one
@@ -1023,83 +1023,6 @@ def optional_logger(cfg: Config, path: str | Path, **kwargs: Any) -> Iterator[An
     finally:
         if logger is not None:
             logger.close()
-
-
-def frame_from_physics(physics: Any, t: float, *, lift: float = math.nan,
-                       state: np.ndarray | None = None, reflex: int = 0,
-                       out: np.ndarray | None = None) -> np.ndarray:
-    """One frame in the kernel's layout from a live `LegPhysics`.
-
-    t: s since the episode started. lift: the Lift command. state: the controller's state
-    vector (`ElegantStepper.s`), or None for a policy without one (its fields are then NaN, or
-    -1 for the cell). reflex: this step's reflex code (0 none, 1 pp, 2 pe).
-    """
-    f = np.empty(K.N_FIELDS) if out is None else out
-    found, force = physics.obstacle_contact()
-    f[K.F_TIME] = t
-    f[K.F_Q] = physics.hip_angle()
-    f[K.F_QDOT] = physics.hip_velocity()
-    f[K.F_FLEX] = physics.flex()
-    f[K.F_FOOT_Z] = physics.foot_height()
-    f[K.F_DOWN] = float(physics.foot_down())
-    f[K.F_BELT_X] = physics.belt_position()
-    f[K.F_BELT_V] = physics.belt_velocity()
-    f[K.F_RANGE] = physics.range()
-    f[K.F_LIFT] = lift
-    f[K.F_OBS_FORCE] = force
-    f[K.F_OBS_FOUND] = float(found)
-    f[K.F_DIST] = physics.obstacle_distance()
-    f[K.F_KNEE] = float(physics.data.qpos[physics.knee_qpos])
-    f[K.F_REFLEX] = reflex
-    if state is None:
-        f[[K.F_PHASE, K.F_BL, K.F_DBL]] = math.nan
-        f[[K.F_LIFT_REFLEX, K.F_PP]] = 0.0
-        f[K.F_CELL] = -1.0
-    else:
-        f[K.F_PHASE] = state[L.S_PHASE]
-        f[K.F_BL] = state[L.S_BL]
-        f[K.F_DBL] = state[L.S_DBL]
-        f[K.F_CELL] = state[L.S_CELL]
-        f[K.F_LIFT_REFLEX] = state[L.S_LIFT_REFLEX]
-        f[K.F_PP] = state[L.S_PP_ACTIVE]
-    return f
-
-
-class FrameRecorder:
-    """Collects one episode's frames and reflex events from a dm_control physics, for
-    `McapRunLogger.episode(index, rec.frames(), reflexes=rec.reflexes)`.
-
-    Call `step()` once per physics step (after it); every `every`-th call is kept as a frame,
-    every reflex is kept. If you can only call it once per control step of n physics steps, pass
-    `every = max(1, logger.log_every // n)`.
-    """
-
-    def __init__(self, every: int, period: float = 1.0) -> None:
-        self.every = max(1, int(every))
-        self.period = period
-        self.reflexes: list[dict[str, Any]] = []
-        self._rows: list[np.ndarray] = []
-        self._k = 0
-
-    def step(self, physics: Any, t: float | None = None, *, lift: float = math.nan,
-             state: np.ndarray | None = None, reflex: int = 0) -> None:
-        """t: s since the episode started (default: the physics time)."""
-        t = float(physics.data.time) if t is None else float(t)
-        self._k += 1
-        if reflex:
-            self.reflexes.append({"kind": L.REFLEX_NAMES[int(reflex)], "t": round(t, 6),
-                                  "cycle": math.floor(t / self.period + 1e-9)})
-        if self._k % self.every == 0:
-            self._rows.append(frame_from_physics(physics, t, lift=lift, state=state,
-                                                 reflex=reflex))
-
-    def frames(self) -> np.ndarray:
-        return np.array(self._rows).reshape(-1, K.N_FIELDS)
-
-    def reset(self) -> None:
-        self.reflexes = []
-        self._rows = []
-        self._k = 0
 
 
 # ---- bench --------------------------------------------------------------------------------------

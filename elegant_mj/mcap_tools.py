@@ -320,13 +320,7 @@ class ChunkWriter:
                 chunk.add_block(block.slice(a, b) if (a, b) != (0, n) else block)
                 a = b
         self._finish_chunk(chunk, out, indexes)
-        committed = False
-        try:
-            if out:
-                self._commit(out)
-            committed = True
-        finally:
-            self._settle(indexes, committed)
+        self._commit_settled(out, indexes)
 
     def write_raw(self, messages: Iterable[tuple[int, int, int, int, bytes]]) -> int:
         """Write (channel, sequence, log_time, publish_time, data) messages one by one, each chunk
@@ -347,6 +341,10 @@ class ChunkWriter:
         out = bytearray()
         indexes: list[ChunkIndex] = []
         self._finish_chunk(chunk, out, indexes)
+        self._commit_settled(out, indexes)
+
+    def _commit_settled(self, out: bytearray, indexes: list[ChunkIndex]) -> None:
+        """Write finished chunks in one go; the indexes count only if the write went through."""
         committed = False
         try:
             if out:

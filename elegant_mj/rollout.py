@@ -24,9 +24,7 @@ from typing import IO, Any, Protocol
 import numpy as np
 from dm_control.rl import control
 
-from controllers import layout as L
 from elegant_mj import kernel as K
-from elegant_mj import sensing as S
 from elegant_mj.config import Config, save_toml
 from elegant_mj.env import ElegantSteppingTask, StepperPolicy, elegant_policy, load, max_steps
 from elegant_mj.errors import ConfigError, SimulationError
@@ -174,31 +172,10 @@ class FrameRecorder:
     def record(self, step: int, lift: float) -> None:
         if step % self.log_every or self.n >= self.frames.shape[0]:
             return
-        ph, ts, f = self.physics, self.task.ts, self.frames[self.n]
-        sd, idx = ph.sd, ph.idx
-        f[K.F_TIME] = ts[S.TS_T]
-        f[K.F_Q] = sd[idx[S.I_Q]]
-        f[K.F_QDOT] = sd[idx[S.I_QDOT]]
-        f[K.F_FLEX] = ph.act[0]
-        f[K.F_FOOT_Z] = sd[idx[S.I_FOOT_Z]]
-        f[K.F_DOWN] = ts[S.TS_DOWN]
-        f[K.F_BELT_X] = sd[idx[S.I_BELT_X]]
-        f[K.F_BELT_V] = sd[idx[S.I_BELT_V]]
-        f[K.F_RANGE] = sd[idx[S.I_RANGE]]
-        f[K.F_LIFT] = lift
-        s = self.state
-        if s is not None:
-            f[K.F_PHASE] = s[L.S_PHASE]
-            f[K.F_BL] = s[L.S_BL]
-            f[K.F_DBL] = s[L.S_DBL]
-            f[K.F_CELL] = s[L.S_CELL]
-            f[K.F_LIFT_REFLEX] = s[L.S_LIFT_REFLEX]
-            f[K.F_PP] = s[L.S_PP_ACTIVE]
-        f[K.F_OBS_FORCE] = ts[S.TS_OBS_FORCE]
-        f[K.F_OBS_FOUND] = ts[S.TS_OBS_FOUND]
-        f[K.F_DIST] = ts[S.TS_DIST]
-        f[K.F_KNEE] = ph.data.qpos[ph.knee_qpos]
-        f[K.F_REFLEX] = ts[S.TS_REFLEX]
+        ph, f = self.physics, self.frames[self.n]
+        K.write_frame(f, ph.sd, ph.act, ph.data.qpos, ph.idx, self.task.ts, ph.knee_qpos, lift)
+        if self.state is not None:
+            K.write_controller_fields(f, self.state)
         self.n += 1
 
     def result(self, record: dict[str, Any]) -> TrialResult:

@@ -67,6 +67,10 @@ def load_weights(path: str | Path, n_cells: int) -> np.ndarray:
     return w
 
 
+RUN_FILES = ("trials.jsonl", "weights.npy", "checkpoint.npz", "summary.json")
+"""The files that make a run directory's result (what a fresh start must clear)."""
+
+
 def save_checkpoint(path: Path, w: np.ndarray, trials: int) -> None:
     tmp = path.with_name(path.name + ".tmp.npz")
     np.savez(tmp, weights=w, trials=np.int64(trials))
@@ -152,7 +156,7 @@ def learn(cfg: Config, out: str | Path | None = None, weights: np.ndarray | None
         weights_path = out_dir / "weights.npy"
         if not resume:
             (out_dir / "checkpoint.npz").unlink(missing_ok=True)
-        if resume:
+        else:
             records = _read_finished(trials_path)
             ckpt = load_checkpoint(out_dir / "checkpoint.npz", cfg.controller.n_cells)
             if ckpt is not None:

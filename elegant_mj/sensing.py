@@ -100,17 +100,22 @@ def obstacle_contact(sd: np.ndarray, idx: np.ndarray) -> tuple[float, float]:
 
 
 @njit
-def belt_command(sd: np.ndarray, idx: np.ndarray, tp: np.ndarray) -> float:
-    """Belt velocity command, m/s: toward the leg while the foot is in the air, 0 in stance."""
-    if foot_down(sd, idx, tp[TP_TOP_NZ]) > 0.0:
+def belt_command(down: float, tp: np.ndarray) -> float:
+    """Belt velocity command, m/s: toward the leg while the foot is in the air, 0 in stance.
+
+    `down` is the monitor's stance flag (`ts[TS_DOWN]`), computed once per physics step."""
+    if down > 0.0:
         return 0.0
     return -tp[TP_BELT_SPEED_M]
 
 
 @njit
 def monitor_reset(ts: np.ndarray, sd: np.ndarray, idx: np.ndarray, tp: np.ndarray) -> None:
+    """Start of a trial. Fills the same sensed fields (stance, contact, distance) that
+    `monitor_step` keeps current, so that they can be read before the first step."""
     ts[:] = 0.0
     ts[TS_DOWN] = foot_down(sd, idx, tp[TP_TOP_NZ])
+    ts[TS_OBS_FOUND], ts[TS_OBS_FORCE] = obstacle_contact(sd, idx)
     ts[TS_CONTACT_SINCE] = -1.0
     ts[TS_LAST_SEEN] = -1.0e9
     ts[TS_DIST] = (sd[idx[I_BELT_X]] + tp[TP_NEAR_LOCAL_M]) / tp[TP_STRIDE_M]
@@ -120,6 +125,10 @@ def monitor_reset(ts: np.ndarray, sd: np.ndarray, idx: np.ndarray, tp: np.ndarra
 def monitor_step(sd: np.ndarray, act_dot: np.ndarray, idx: np.ndarray, tp: np.ndarray,
                  ts: np.ndarray, footfalls: np.ndarray, reflexes: np.ndarray) -> int:
     """Bookkeeping after one physics step; returns this step's reflex event (0, pp or pe).
+
+    Until the next step, `ts` holds what was sensed: stance (`TS_DOWN`), obstacle contact
+    (`TS_OBS_FOUND`, `TS_OBS_FORCE`), distance (`TS_DIST`) and the reflex (`TS_REFLEX`); the
+    controller, the belt gate and the observation read them there rather than sensing again.
 
     A reflex fires once per obstacle-contact episode, at its onset: paw placement (pp) if the
     muscle is flexing (dFlex/dt > 0, MuJoCo's act_dot), paw extension (pe) otherwise. An episode

@@ -78,6 +78,8 @@ class TrialRunner:
         self.stepper = ElegantStepper(params, weights=weights, seed=seed,
                                       max_steps=self.max_steps)
         self.log_every = int(log_every)
+        self.context: str | None = None
+        """Where a divergence happened, for its error message (default: the trial's start)."""
         n_frames = self.max_steps // self.log_every + 2 if self.log_every > 0 else 1
         self._frames = np.zeros((n_frames, K.N_FIELDS))
         self._footfalls = np.zeros(S.MAX_FOOTFALLS)
@@ -108,9 +110,10 @@ class TrialRunner:
         bad = ph.diverged()
         code = int(self._ts[S.TS_OUTCOME])
         if bad is not None or code < 0:
+            where = self.context or f"of a trial starting {d0:.3f} S from the obstacle"
             raise SimulationError(
                 f"physics diverged ({bad or 'non-finite state'}) at t = {self._ts[S.TS_T]:.3f} s "
-                f"of a trial starting {d0:.3f} S from the obstacle")
+                f"{where}")
         n_ff = min(n_ff, S.MAX_FOOTFALLS)
         n_rf = min(n_rf, S.MAX_REFLEXES)
         reflexes = [{"kind": REFLEX_NAMES[int(r[0])], "t": round(float(r[1]), 6),

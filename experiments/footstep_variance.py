@@ -16,7 +16,6 @@ rate 0), whose footfall SD should be that of a uniform phase, about 1/sqrt(12) =
 
 from __future__ import annotations
 
-import copy
 import json
 from pathlib import Path
 from typing import Any
@@ -81,20 +80,17 @@ def plan(cfg: Config, out: Path, seeds: int, heights: list[float] | tuple[float,
     for h in heights:
         row = []
         for s in range(seeds):
-            c = copy.deepcopy(cfg)
-            c.trial.scale = scale_for(h)
-            c.run.seed = s
-            row.append(unit_spec(c, out, f"{_height_name(h)}-seed-{s:03d}",
-                                 post_trials=post_trials))
+            row.append(unit_spec(cfg, out, f"{_height_name(h)}-seed-{s:03d}",
+                                 post_trials=post_trials,
+                                 changes={"trial.scale": scale_for(h), "run.seed": s}))
         trained.append(row)
         brow = []
         for s in range(baseline_seeds):
-            c = copy.deepcopy(cfg)
-            c.trial.scale = scale_for(h)
-            c.run.seed = s
-            c.run.trials = baseline_trials
-            c.controller.learning_rate = 0.0  # weights stay 0: the unadapted gait
-            brow.append(unit_spec(c, out, f"baseline-{_height_name(h)}-seed-{s:03d}"))
+            # Learning rate 0: the weights stay 0, the unadapted gait.
+            brow.append(unit_spec(cfg, out, f"baseline-{_height_name(h)}-seed-{s:03d}",
+                                  changes={"trial.scale": scale_for(h), "run.seed": s,
+                                           "run.trials": baseline_trials,
+                                           "controller.learning_rate": 0.0}))
         baseline.append(brow)
     return {"heights": [float(h) for h in heights], "trained": trained, "baseline": baseline,
             "post_trials": post_trials, "baseline_trials": baseline_trials}

@@ -10,7 +10,6 @@ Figures:
 
 from __future__ import annotations
 
-import copy
 import json
 from pathlib import Path
 from typing import Any
@@ -32,9 +31,7 @@ from experiments.units import run_units, unit_spec
 def seed_specs(cfg: Config, out: Path, seeds: int, prefix: str = "seed") -> list[dict[str, Any]]:
     specs = []
     for s in range(seeds):
-        c = copy.deepcopy(cfg)
-        c.run.seed = s
-        specs.append(unit_spec(c, out, f"{prefix}-{s:03d}"))
+        specs.append(unit_spec(cfg, out, f"{prefix}-{s:03d}", changes={"run.seed": s}))
     return specs
 
 

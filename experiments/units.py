@@ -8,19 +8,27 @@ is skipped on resume.
 
 from __future__ import annotations
 
+import copy
 import json
 import tomllib
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any
 
-from elegant_mj.config import PRESETS, Config, merge_dict, to_dict, validate
+from elegant_mj.config import PRESETS, Config, merge_dict, set_value, to_dict, validate
+from elegant_mj.runner import RUN_FILES
 
 
-def unit_spec(cfg: Config, out: Path, name: str, post_trials: int = 0) -> dict[str, Any]:
-    """A learning run of `cfg` into `out/name`; `post_trials` more trials with learning off
-    follow it (for footstep statistics after convergence), written to `post.jsonl`."""
+def unit_spec(cfg: Config, out: Path, name: str, post_trials: int = 0,
+              changes: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """A learning run of `cfg`, with `changes` (dotted keys, e.g. {"run.seed": 3}) applied to a
+    copy, into `out/name`; `post_trials` more trials with learning off follow it (for footstep
+    statistics after convergence), written to `post.jsonl`."""
+    if changes:
+        cfg = copy.deepcopy(cfg)
+        for key, value in changes.items():
+            set_value(cfg, key, value)
     return {"config": to_dict(cfg), "dir": str(out / name), "name": name,
             "post_trials": post_trials}
 
@@ -82,7 +90,7 @@ def load_unit(spec: dict[str, Any]) -> dict[str, Any]:
 
 
 # Files a unit writes that decide its result; MCAP logs and the like are left alone.
-_RUN_FILES = ("unit.json", "post.jsonl", "trials.jsonl", "weights.npy", "summary.json")
+_RUN_FILES = ("unit.json", "post.jsonl", *RUN_FILES)
 
 
 def _clear_stale(spec: dict[str, Any], resume: bool) -> None:

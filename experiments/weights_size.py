@@ -17,7 +17,6 @@ Each is computed per seed and summarised by the median over seeds.
 
 from __future__ import annotations
 
-import copy
 import json
 from pathlib import Path
 from typing import Any
@@ -49,10 +48,8 @@ def plan(cfg: Config, out: Path, seeds: int,
     for sc in scales:
         row = []
         for s in range(seeds):
-            c = copy.deepcopy(cfg)
-            c.trial.scale = float(sc)
-            c.run.seed = s
-            row.append(unit_spec(c, out, f"s{sc:.1f}-seed-{s:03d}"))
+            row.append(unit_spec(cfg, out, f"s{sc:.1f}-seed-{s:03d}",
+                                 changes={"trial.scale": float(sc), "run.seed": s}))
         rows.append(row)
     return {"scales": [float(s) for s in scales], "runs": rows}
 

@@ -27,6 +27,7 @@ from mcap_protobuf.decoder import DecoderFactory
 from elegant_mj import kernel as K
 from elegant_mj import mcap_log as ML
 from elegant_mj import mcap_tools as MT
+from elegant_mj import sensing as S
 from elegant_mj.config import Config
 from elegant_mj.errors import ElegantError
 from elegant_mj.trial import TrialRunner, d0_for_trial
@@ -210,7 +211,12 @@ def test_scene_matches_mujoco_kinematics(cfg, params):
     ph.data.qpos[ph.knee_qpos] = -1.1  # not exactly -2 q: the pose must use the real knee
     ph.data.qpos[ph.belt_qpos] = -0.27
     ph.forward()
-    frame = ML.frame_from_physics(ph, 0.5)[None, :]
+    ts = np.zeros(S.N_TS)
+    S.monitor_reset(ts, ph.data.sensordata, ph.idx, ph.tp)
+    ts[S.TS_T] = 0.5
+    frame = np.zeros((1, K.N_FIELDS))
+    K.write_frame(frame[0], ph.data.sensordata, ph.data.act, ph.data.qpos, ph.idx, ts,
+                  ph.knee_qpos, 0.0)
     geom = ML.LegGeometry.from_physics(ph)
     enc = ML._Encoder(geom, cfg.controller.period, {t: i + 1 for i, t in enumerate(ML.TOPICS)})
     block = enc.encode(1, frame, np.array([2_500_000_000]))
@@ -397,25 +403,34 @@ def test_layout_uses_logged_topics():
 
 
 def test_episode_api_with_a_stepped_physics(tmp_path, cfg, params):
-    """A dm_control-style episode: frames recorded from the physics each step."""
+    """A dm_control-style episode: frames written from the physics after each step."""
     import mujoco
 
     from elegant_mj.physics import LegPhysics
 
     ph = LegPhysics.build(cfg, stride_m=params.stride_m)
     ph.reset_trial(2.0)
-    rec = ML.FrameRecorder(every=5, period=cfg.controller.period)
+    d = ph.data.ptr
+    ts, ff, rf = np.zeros(S.N_TS), np.zeros(S.MAX_FOOTFALLS), np.zeros((S.MAX_REFLEXES, 3))
+    S.monitor_reset(ts, d.sensordata, ph.idx, ph.tp)
+    rows = []
     for k in range(400):
-        ph.data.ctrl[ph.muscle_id] = params.amp if (k // 150) % 2 else 0.0
-        ph.data.ctrl[ph.belt_id] = -cfg.model.belt_speed * cfg.model.unit_length
-        mujoco.mj_step(ph.model.ptr, ph.data.ptr)
-        rec.step(ph, (k + 1) * cfg.model.timestep, lift=float(ph.data.ctrl[ph.muscle_id]),
-                 reflex=1 if k == 200 else 0)
-    frames = rec.frames()
+        d.ctrl[ph.muscle_id] = params.amp if (k // 150) % 2 else 0.0
+        d.ctrl[ph.belt_id] = -cfg.model.belt_speed * cfg.model.unit_length
+        mujoco.mj_step(ph.model.ptr, d)
+        S.monitor_step(d.sensordata, d.act_dot, ph.idx, ph.tp, ts, ff, rf)
+        if (k + 1) % 5 == 0:
+            f = np.full(K.N_FIELDS, np.nan)  # no controller: its fields stay NaN
+            K.write_frame(f, d.sensordata, d.act, d.qpos, ph.idx, ts, ph.knee_qpos,
+                          float(d.ctrl[ph.muscle_id]))
+            f[K.F_CELL] = -1.0
+            rows.append(f)
+    frames = np.array(rows)
     assert frames.shape == (80, K.N_FIELDS)
+    reflexes = [{"kind": "pp", "t": 0.4, "cycle": 0}]
     out = tmp_path / "ep.mcap"
     with ML.McapRunLogger(out, cfg, source="rollout") as lg:
-        lg.episode(1, frames, reflexes=rec.reflexes, summary={"return": float("nan")},
+        lg.episode(1, frames, reflexes=reflexes, summary={"return": float("nan")},
                    kind="episode")
         lg.episode(2, frames[:10])  # reflexes None: read from the frames' reflex column
     msgs = read_all(out)

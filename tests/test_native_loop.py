@@ -30,10 +30,11 @@ def test_compiled_loop_matches_python_loop_bit_for_bit(cfg, params):
     steps = 0
     while True:
         down = S.foot_down(d.sensordata, ph.idx, ph.tp[S.TP_TOP_NZ])
+        assert down == ts[S.TS_DOWN]  # what the loop reads instead of sensing again
         lift = controller_step(st.p, st.s, st.stm, st.act_trace, st.w,
                                d.sensordata[ph.idx[S.I_RANGE]], down, reflex, 0.0)
         d.ctrl[ph.muscle_id] = lift
-        d.ctrl[ph.belt_id] = S.belt_command(d.sensordata, ph.idx, ph.tp)
+        d.ctrl[ph.belt_id] = S.belt_command(down, ph.tp)
         mujoco.mj_step(m, d)
         steps += 1
         reflex = S.monitor_step(d.sensordata, d.act_dot, ph.idx, ph.tp, ts, ff, rf)

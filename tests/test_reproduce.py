@@ -206,8 +206,10 @@ def test_run_without_resume_drops_stale_trials(tmp_path):
     d = Path(specs[0]["dir"])
     d.mkdir()
     (d / "trials.jsonl").write_text('{"trial": 1}\n')  # from some earlier, other run
+    (d / "checkpoint.npz").write_bytes(b"stale")  # its checkpoint would stop a resume
     run_units(specs, workers=1, resume=False, progress=False, fn=_finish)
     assert not (d / "trials.jsonl").exists()
+    assert not (d / "checkpoint.npz").exists()
 
 
 # ---- sizes and measurement ----------------------------------------------------------------
