@@ -83,8 +83,8 @@ class ControllerConfig:
     """Peak foot height at the largest bl without the lift reflex, u. Sets the Lift amplitude."""
     lift_reflex_height: float = 2.0
     """Peak foot height of a swing started within `lift_reflex_range` of the obstacle, u
-    (MODEL.md: 1.5). 2.0 gives the physical leg a clearance window at scale 1.2 about as wide
-    as the kinematic model's; at 1.5 it is 0.10 S (experiments/clearance_window.py)."""
+    (MODEL.md: 1.5). 2.0 widens the physical leg's clearance window at scale 1.2 from about
+    0.17 S to 0.23 S, near the kinematic model's (experiments/clearance_window.py)."""
     lift_reflex_range: float = 1.0
     """Range below which the lift reflex fires at burst onset, S."""
     pp_lift_height: float = 2.5
