@@ -4,8 +4,8 @@ This package imports neither MuJoCo nor `elegant_mj`: it sees the world only thr
 observation it is given.
 """
 
-from controllers.layout import REFLEX_NAMES, REFLEX_NONE, REFLEX_PE, REFLEX_PP
-from controllers.stepper import ElegantStepper, StepperParams, controller_reset, controller_step
+from .layout import REFLEX_NAMES, REFLEX_NONE, REFLEX_PE, REFLEX_PP
+from .stepper import ElegantStepper, StepperParams, controller_reset, controller_step
 
 __all__ = [
     "REFLEX_NAMES",

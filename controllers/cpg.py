@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from controllers._jit import njit
+from ._jit import njit
 
 
 @njit

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-from controllers._jit import njit
+from ._jit import njit
 
 
 @njit

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from controllers._jit import njit
+from ._jit import njit
 
 
 @njit

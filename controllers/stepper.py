@@ -12,12 +12,12 @@ from typing import Any
 
 import numpy as np
 
-from controllers import layout as L
-from controllers._jit import njit
-from controllers.bln import bl_update, bln_drive, stm_update, trace_update
-from controllers.cpg import advance_phase, burst_shape, phase_pulse
-from controllers.encoder import encode_cell, range_to_strides
-from controllers.learning import learn
+from . import layout as L
+from ._jit import njit
+from .bln import bl_update, bln_drive, stm_update, trace_update
+from .cpg import advance_phase, burst_shape, phase_pulse
+from .encoder import encode_cell, range_to_strides
+from .learning import learn
 
 
 @dataclass

@@ -395,7 +395,9 @@ def physics_key(cfg: Config) -> str:
     """Hash of everything that determines the calibration (amplitudes and stride length):
     the model and CPG fields, and the MJCF files themselves."""
     c = cfg.controller
-    models = Path(__file__).resolve().parent.parent / "models"
+    from elegant_mj.models import models_dir
+
+    models = models_dir()
     xml = {p.name: hashlib.sha256(p.read_bytes()).hexdigest()
            for p in sorted(models.glob("*.xml"))}
     relevant = {

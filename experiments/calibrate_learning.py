@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from elegant_mj.config import Config, apply_overrides, validate
-from elegant_mj.runner import learn
+from elegant_mj.sim.runner import learn
 
 
 def _one(job: tuple[list[str], int, int]) -> dict[str, object]:

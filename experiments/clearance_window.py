@@ -16,9 +16,9 @@ import json
 
 import numpy as np
 
-from elegant_mj.calibration import calibrate, params_for
 from elegant_mj.config import Config, apply_overrides, validate
-from elegant_mj.trial import TrialRunner
+from elegant_mj.sim.calibration import calibrate, params_for
+from elegant_mj.sim.trial import TrialRunner
 
 
 def clearance_window(cfg: Config, n: int = 101) -> dict[str, object]:

@@ -15,8 +15,9 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+from elegant_mj.experiments.units import UnitFn, is_finished, run_unit
+
 from elegant_mj.errors import ConfigError, SimulationError
-from experiments.units import UnitFn, is_finished, run_unit
 
 RETRIES = 2
 """Extra attempts of a unit whose task raised. A unit whose worker *died* is rescheduled by

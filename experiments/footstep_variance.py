@@ -25,11 +25,11 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
+from elegant_mj.experiments.units import run_units, unit_spec
 
-from elegant_mj.calibration import calibrate
 from elegant_mj.config import Config, save_toml
-from elegant_mj.model import OBSTACLE_HEIGHT_U
-from experiments.units import run_units, unit_spec
+from elegant_mj.sim.calibration import calibrate
+from elegant_mj.sim.model import OBSTACLE_HEIGHT_U
 
 HEIGHTS = (0.2, 0.4, 0.6, 0.8, 1.0, 1.2, 1.4)
 """Obstacle heights, paper units u (the paper: 0.2 to 1.4)."""

@@ -19,13 +19,13 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
+from elegant_mj.experiments.units import run_units, unit_spec
 
-from elegant_mj import kernel as K
-from elegant_mj.calibration import calibrate, params_for
 from elegant_mj.config import Config, save_toml
-from elegant_mj.model import OBSTACLE_HEIGHT_U, OBSTACLE_WIDTH_U
-from elegant_mj.trial import TrialResult, TrialRunner
-from experiments.units import run_units, unit_spec
+from elegant_mj.sim import kernel as K
+from elegant_mj.sim.calibration import calibrate, params_for
+from elegant_mj.sim.model import OBSTACLE_HEIGHT_U, OBSTACLE_WIDTH_U
+from elegant_mj.sim.trial import TrialResult, TrialRunner
 
 
 def seed_specs(cfg: Config, out: Path, seeds: int, prefix: str = "seed") -> list[dict[str, Any]]:

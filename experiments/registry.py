@@ -17,17 +17,17 @@ def run_experiment(name: str, cfg: Config, out: Path, seeds: int = 10, workers: 
     if mcap:
         cfg.log.mcap = True
     if name == "quick-learning":
-        from experiments import quick_learning
+        from elegant_mj.experiments import quick_learning
 
         summary = quick_learning.run(cfg, out, seeds=seeds, workers=workers, resume=resume,
                                      backend=backend, address=address)
     elif name == "footstep-variance":
-        from experiments import footstep_variance
+        from elegant_mj.experiments import footstep_variance
 
         summary = footstep_variance.run(cfg, out, seeds=seeds, workers=workers, resume=resume,
                                         backend=backend, address=address)
     elif name == "weights-vs-size":
-        from experiments import weights_size
+        from elegant_mj.experiments import weights_size
 
         summary = weights_size.run(cfg, out, seeds=seeds, workers=workers, resume=resume,
                                    backend=backend, address=address)

@@ -23,10 +23,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from elegant_mj.experiments import report as R
 
 from elegant_mj.config import Config, save_toml
 from elegant_mj.errors import ConfigError
-from experiments import report as R
 
 QUICK: dict[str, dict[str, Any]] = {
     "quick_learning": {"seeds": 4, "trials": 120},
@@ -102,13 +102,13 @@ def reproduce(cfg: Config, out: Path, full: bool = False, workers: int | None = 
               backend: str = "process", address: str | None = None,
               resume: bool = False, sizes: dict[str, dict[str, Any]] | None = None,
               progress: bool = True) -> dict[str, Any]:
+    from elegant_mj.experiments import footstep_variance as E2
+    from elegant_mj.experiments import quick_learning as E1
+    from elegant_mj.experiments import weights_size as E3
+    from elegant_mj.experiments.units import is_finished, run_units
     from tqdm import tqdm
 
-    from elegant_mj.calibration import calibrate
-    from experiments import footstep_variance as E2
-    from experiments import quick_learning as E1
-    from experiments import weights_size as E3
-    from experiments.units import is_finished, run_units
+    from elegant_mj.sim.calibration import calibrate
 
     t0 = time.perf_counter()
     sz = resolve_sizes(full, sizes)
@@ -177,8 +177,8 @@ def reproduce(cfg: Config, out: Path, full: bool = False, workers: int | None = 
 def _warm_up(cfg: Config) -> None:
     """Compile the closed loop here, once: forked pool workers inherit it instead of each
     compiling it again (seconds apiece), and the analysis' replays need it anyway."""
-    from elegant_mj.calibration import calibrate, params_for
-    from elegant_mj.trial import TrialRunner
+    from elegant_mj.sim.calibration import calibrate, params_for
+    from elegant_mj.sim.trial import TrialRunner
 
     params = params_for(cfg, calibrate(cfg))
     params.learn = False
@@ -187,7 +187,7 @@ def _warm_up(cfg: Config) -> None:
 
 def exp1_extras(cfg: Config, d: Path, seeds: int) -> dict[str, Any]:
     """Numbers for §4.1 claims that the Experiment 1 summary does not hold."""
-    from experiments import quick_learning as E1
+    from elegant_mj.experiments import quick_learning as E1
 
     dirs = [d / f"seed-{s:03d}" for s in range(seeds)]
     err = E1.error_matrix(dirs, cfg.run.trials)

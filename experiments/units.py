@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from elegant_mj.config import PRESETS, Config, merge_dict, set_value, to_dict, validate
-from elegant_mj.runner import RUN_FILES
+from elegant_mj.sim.runner import RUN_FILES
 
 
 def unit_spec(cfg: Config, out: Path, name: str, post_trials: int = 0,
@@ -54,9 +54,9 @@ def run_unit(spec: dict[str, Any]) -> dict[str, Any]:
     """Run one unit in this process; returns its summary (also written to `unit.json`)."""
     import numpy as np
 
-    from elegant_mj.mcap_log import optional_logger
-    from elegant_mj.runner import learn
-    from elegant_mj.trial import TrialRunner, d0_for_trial
+    from elegant_mj.logs.mcap_log import optional_logger
+    from elegant_mj.sim.runner import learn
+    from elegant_mj.sim.trial import TrialRunner, d0_for_trial
 
     cfg = config_of(spec)
     out = Path(spec["dir"])
@@ -65,7 +65,7 @@ def run_unit(spec: dict[str, Any]) -> dict[str, Any]:
     result: dict[str, Any] = {"name": spec["name"], "summary": summary.to_dict()}
     n_post = int(spec.get("post_trials", 0))
     if n_post:
-        from elegant_mj.calibration import calibrate, params_for
+        from elegant_mj.sim.calibration import calibrate, params_for
 
         w = np.load(out / "weights.npy")
         params = params_for(cfg, calibrate(cfg))
@@ -127,7 +127,7 @@ def run_units(specs: list[dict[str, Any]], workers: int | None = None, resume: b
         _clear_stale(s, resume)
     if todo:
         if backend == "dask":
-            from experiments.dask_backend import run_on_dask
+            from elegant_mj.experiments.dask_backend import run_on_dask
 
             run_on_dask(todo, workers=workers, address=address, desc=desc, progress=progress,
                         fn=fn)

@@ -26,10 +26,10 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
+from elegant_mj.experiments.units import run_units, unit_spec
 
-from elegant_mj.calibration import calibrate
 from elegant_mj.config import Config, save_toml
-from experiments.units import run_units, unit_spec
+from elegant_mj.sim.calibration import calibrate
 
 SCALES = (0.6, 1.1, 1.4)
 CENTRES = (5, 15, 25)

@@ -21,13 +21,13 @@ def cfg():
 
 @pytest.fixture(scope="session")
 def calibration(cfg):
-    from elegant_mj.calibration import calibrate
+    from elegant_mj.sim.calibration import calibrate
 
     return calibrate(cfg)
 
 
 @pytest.fixture(scope="session")
 def params(cfg, calibration):
-    from elegant_mj.calibration import params_for
+    from elegant_mj.sim.calibration import params_for
 
     return params_for(cfg, calibration)

@@ -102,7 +102,7 @@ def test_learn_writes_outputs(tmp_path):
 def test_resume_continues_identically(tmp_path, cfg, calibration):
     import copy
 
-    from elegant_mj.runner import learn
+    from elegant_mj.sim.runner import learn
 
     c = copy.deepcopy(cfg)
     c.run.trials = 6

@@ -8,13 +8,12 @@ import sys
 
 import numpy as np
 import pytest
-
-from controllers import REFLEX_PE, REFLEX_PP, ElegantStepper, StepperParams
-from controllers import layout as L
-from controllers.bln import bl_update, bln_drive, stm_update, trace_update
-from controllers.cpg import advance_phase, burst_shape, phase_pulse
-from controllers.encoder import encode_cell, range_to_strides
-from controllers.learning import learn
+from elegant_mj.controllers import REFLEX_PE, REFLEX_PP, ElegantStepper, StepperParams
+from elegant_mj.controllers import layout as L
+from elegant_mj.controllers.bln import bl_update, bln_drive, stm_update, trace_update
+from elegant_mj.controllers.cpg import advance_phase, burst_shape, phase_pulse
+from elegant_mj.controllers.encoder import encode_cell, range_to_strides
+from elegant_mj.controllers.learning import learn
 
 
 def test_burst_half_amplitude_points_and_plateau():

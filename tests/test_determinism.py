@@ -30,7 +30,7 @@ def test_identical_trials_in_two_fresh_processes(tmp_path):
 
 def _trial_in_worker(args):
     from elegant_mj.config import Config
-    from elegant_mj.runner import learn
+    from elegant_mj.sim.runner import learn
 
     cfg = Config()
     cfg.run.trials, cfg.run.seed = args

@@ -6,12 +6,12 @@ import copy
 
 import numpy as np
 import pytest
+from elegant_mj.controllers import REFLEX_PP, ElegantStepper, StepperParams
 
-from controllers import REFLEX_PP, ElegantStepper, StepperParams
-from elegant_mj.calibration import calibrate, params_for
 from elegant_mj.config import paper_preset
-from elegant_mj.runner import learn
-from elegant_mj.trial import TrialRunner
+from elegant_mj.sim.calibration import calibrate, params_for
+from elegant_mj.sim.runner import learn
+from elegant_mj.sim.trial import TrialRunner
 
 
 def test_paper_tau_flex_never_lets_the_foot_down():
@@ -92,7 +92,7 @@ def test_results_do_not_depend_on_the_physics_step(cfg):
 
 
 def test_lift_reflex_default_widens_the_clearance_window(cfg):
-    from experiments.clearance_window import clearance_window
+    from elegant_mj.experiments.clearance_window import clearance_window
 
     widths = {}
     for h in (1.5, cfg.controller.lift_reflex_height):
@@ -104,9 +104,9 @@ def test_lift_reflex_default_widens_the_clearance_window(cfg):
 
 def _lag_63(tau: float, kinematic: bool) -> float:
     """Seconds from burst onset (half-amplitude point) until 63 % of the swing's rise."""
-    from elegant_mj import kernel as K
-    from elegant_mj.calibration import _free_runner
     from elegant_mj.config import Config
+    from elegant_mj.sim import kernel as K
+    from elegant_mj.sim.calibration import _free_runner
 
     c = Config()
     c.model.tau_flex = tau

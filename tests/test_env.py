@@ -18,10 +18,13 @@ from dm_control.rl import control
 from dm_env import specs, test_utils
 
 from elegant_mj import env as E
-from elegant_mj.calibration import calibrate
+from elegant_mj.bench.env_path import bench_env_path
 from elegant_mj.config import Config
 from elegant_mj.errors import ConfigError
-from elegant_mj.runner import learn
+from elegant_mj.sim import sensing as S
+from elegant_mj.sim.calibration import calibrate
+from elegant_mj.sim.runner import learn
+from elegant_mj.sim.trial import d0_for_trial
 
 
 def _short_env(**options) -> control.Environment:
@@ -134,7 +137,7 @@ def test_reward_is_the_documented_sum(calibration):
     env = E.load(seed=0, calibration=calibration, reward=w)
     policy = E.elegant_policy(env)
     ts = env.reset()
-    dist0 = env.task.ts[E.S.TS_DIST]
+    dist0 = env.task.ts[S.TS_DIST]
     total, force_s, reflexes = 0.0, 0.0, 0
     dt = env.physics.timestep()
     while not ts.last():
@@ -143,7 +146,7 @@ def test_reward_is_the_documented_sum(calibration):
         force_s += ts.observation["obstacle_force"][0] * dt
         reflexes += ts.observation["reflex"][0] > 0
     task = env.task
-    travel_m = (dist0 - task.ts[E.S.TS_DIST]) * env.physics.stride_m
+    travel_m = (dist0 - task.ts[S.TS_DIST]) * env.physics.stride_m
     cleared = task.outcome == "cleared"
     if cleared:
         assert travel_m > task.d0 * env.physics.stride_m  # the obstacle went past the foot
@@ -219,13 +222,13 @@ def test_options_do_not_change_the_callers_config(calibration):
     assert env.task.cfg.trial.scale == 0.6 and env.task.seed == 4
     ts = env.reset()
     assert env.task.episode == 3
-    assert env.task.d0 == E.d0_for_trial(env.task.cfg, 4, 3)
+    assert env.task.d0 == d0_for_trial(env.task.cfg, 4, 3)
     assert list(ts.observation) == [control.FLAT_OBSERVATION_KEY]
     assert ts.observation[control.FLAT_OBSERVATION_KEY].shape == (len(E.OBSERVATION_KEYS),)
 
 
 def test_bench_env_path_reports_a_rate(cfg, calibration):
-    run = E.bench_env_path(cfg, calibration, steps=2000)
+    run = bench_env_path(cfg, calibration, steps=2000)
     rate = run()
     assert rate > 0 and np.isfinite(rate)
     assert run() > 0  # episodes continue across calls
@@ -241,7 +244,7 @@ def test_policy_is_a_timestep_callable(calibration):
 
 
 def test_bench_reports_the_env_path_next_to_the_closed_loop(cfg):
-    from elegant_mj.bench import run_bench
+    from elegant_mj.bench.main import run_bench
 
     res = run_bench(cfg, repeats=1, trials=1)
     assert res["env_steps_per_s"] > 0

@@ -20,17 +20,19 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from elegant_mj.foxglove import layout_json
 from mcap.reader import make_reader
 from mcap.stream_reader import StreamReader
 from mcap_protobuf.decoder import DecoderFactory
 
-from elegant_mj import kernel as K
-from elegant_mj import mcap_log as ML
-from elegant_mj import mcap_tools as MT
-from elegant_mj import sensing as S
+from elegant_mj.bench.logging_path import bench_logging_paths
 from elegant_mj.config import Config
 from elegant_mj.errors import ElegantError
-from elegant_mj.trial import TrialRunner, d0_for_trial
+from elegant_mj.logs import mcap_log as ML
+from elegant_mj.logs import mcap_tools as MT
+from elegant_mj.sim import kernel as K
+from elegant_mj.sim import sensing as S
+from elegant_mj.sim.trial import TrialRunner, d0_for_trial
 
 N_TRIALS = 3
 SCHEMAS = {"/scene": "foxglove.SceneUpdate", "/tf": "foxglove.FrameTransforms",
@@ -203,7 +205,7 @@ def _rotation(q) -> np.ndarray:
 
 def test_scene_matches_mujoco_kinematics(cfg, params):
     """Entities and transforms posed from a frame agree with MuJoCo's own world poses."""
-    from elegant_mj.physics import LegPhysics
+    from elegant_mj.sim.physics import LegPhysics
 
     ph = LegPhysics.build(cfg, stride_m=params.stride_m)
     ph.reset_trial(6.0)
@@ -385,7 +387,7 @@ def test_resume_continues_the_old_log(logged, tmp_path, cfg):
 
 
 def test_layout_uses_logged_topics():
-    layout = json.loads((Path(__file__).parent.parent / "foxglove" / "layout.json").read_text())
+    layout = json.loads(layout_json())
     panels = layout["configById"]
     kinds = {key.split("!")[0] for key in panels}
     assert {"3D", "Plot", "RosOut", "RawMessages"} <= kinds
@@ -406,7 +408,7 @@ def test_episode_api_with_a_stepped_physics(tmp_path, cfg, params):
     """A dm_control-style episode: frames written from the physics after each step."""
     import mujoco
 
-    from elegant_mj.physics import LegPhysics
+    from elegant_mj.sim.physics import LegPhysics
 
     ph = LegPhysics.build(cfg, stride_m=params.stride_m)
     ph.reset_trial(2.0)
@@ -442,7 +444,7 @@ def test_episode_api_with_a_stepped_physics(tmp_path, cfg, params):
 
 
 def test_experiment_units_write_a_log_per_run(tmp_path, cfg, calibration):
-    from experiments import units
+    from elegant_mj.experiments import units
 
     c = Config()
     c.run.trials = 1
@@ -453,7 +455,7 @@ def test_experiment_units_write_a_log_per_run(tmp_path, cfg, calibration):
 
 
 def test_bench_paths(cfg, calibration):
-    paths = ML.bench_logging_paths(cfg, calibration, trials=1)
+    paths = bench_logging_paths(cfg, calibration, trials=1)
     assert set(paths) == {"logging", "logging_bytes_per_sim_s"}
     assert paths["logging"]() > 0
     assert 1e3 < paths["logging_bytes_per_sim_s"]() < 1e6

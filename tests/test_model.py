@@ -8,11 +8,11 @@ import mujoco
 import numpy as np
 import pytest
 
-from elegant_mj import kernel as K
-from elegant_mj.calibration import params_for
-from elegant_mj.model import SCENE_XML, Obstacle, build_model, export_xml
-from elegant_mj.physics import LegPhysics
-from elegant_mj.trial import TrialRunner
+from elegant_mj.sim import kernel as K
+from elegant_mj.sim.calibration import params_for
+from elegant_mj.sim.model import SCENE_XML, Obstacle, build_model, export_xml
+from elegant_mj.sim.physics import LegPhysics
+from elegant_mj.sim.trial import TrialRunner
 
 
 def test_scene_xml_loads_on_its_own():

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import mujoco
 import numpy as np
+from elegant_mj.controllers.stepper import controller_step
 
-from controllers.stepper import controller_step
-from elegant_mj import sensing as S
-from elegant_mj.trial import TrialRunner
+from elegant_mj.sim import sensing as S
+from elegant_mj.sim.trial import TrialRunner
 
 
 def test_compiled_loop_matches_python_loop_bit_for_bit(cfg, params):

@@ -7,10 +7,10 @@ import copy
 
 import numpy as np
 
-from elegant_mj import kernel as K
-from elegant_mj.calibration import params_for
-from elegant_mj.runner import learn
-from elegant_mj.trial import TrialRunner, d0_for_trial
+from elegant_mj.sim import kernel as K
+from elegant_mj.sim.calibration import params_for
+from elegant_mj.sim.runner import learn
+from elegant_mj.sim.trial import TrialRunner, d0_for_trial
 
 
 def test_untrained_leg_hits_obstacle_and_fires_reflex(cfg, params):

@@ -15,13 +15,13 @@ from typing import Any
 
 import numpy as np
 import pytest
+from elegant_mj.experiments import report as R
+from elegant_mj.experiments.footstep_variance import bin_sds
+from elegant_mj.experiments.reproduce import SIZES_ENV, resolve_sizes
+from elegant_mj.experiments.units import is_finished, run_units
+from elegant_mj.experiments.weights_size import scale_summary, zero_zones
 
 from elegant_mj.errors import ConfigError, SimulationError
-from experiments import report as R
-from experiments.footstep_variance import bin_sds
-from experiments.reproduce import SIZES_ENV, resolve_sizes
-from experiments.units import is_finished, run_units
-from experiments.weights_size import scale_summary, zero_zones
 
 TINY = {"quick_learning": {"seeds": 2, "trials": 5},
         "footstep_variance": {"seeds": 2, "trials": 5, "post_trials": 4, "heights": [0.6, 1.2],
@@ -82,8 +82,9 @@ def test_process_reproduce_writes_the_report(process_run):
 
 def test_dask_reproduce_matches_process(process_run, tmp_path):
     pytest.importorskip("distributed")
+    from elegant_mj.experiments.reproduce import reproduce
+
     from elegant_mj.config import Config
-    from experiments.reproduce import reproduce
 
     out = tmp_path / "dask"
     reproduce(Config(), out, workers=2, backend="dask", sizes=TINY, progress=False)
@@ -92,9 +93,10 @@ def test_dask_reproduce_matches_process(process_run, tmp_path):
 
 
 def test_interrupted_run_resumes_to_identical_results(process_run, tmp_path):
+    from elegant_mj.experiments.reproduce import reproduce
+
     from elegant_mj.config import Config, load_toml
-    from elegant_mj.runner import learn
-    from experiments.reproduce import reproduce
+    from elegant_mj.sim.runner import learn
 
     out = tmp_path / "resumed"
     shutil.copytree(process_run, out)
@@ -178,8 +180,7 @@ def test_process_worker_death_is_a_clear_error_then_resume_continues(tmp_path):
 def test_dask_retries_dead_workers_and_failed_tasks(tmp_path):
     pytest.importorskip("distributed")
     import cloudpickle
-
-    from experiments.dask_backend import run_on_dask
+    from elegant_mj.experiments.dask_backend import run_on_dask
 
     # The test module is not importable on the workers: ship its functions by value.
     cloudpickle.register_pickle_by_value(__import__(__name__))
@@ -194,7 +195,7 @@ def test_dask_retries_dead_workers_and_failed_tasks(tmp_path):
 def test_dask_missing_is_a_config_error(monkeypatch, tmp_path):
     import sys
 
-    from experiments.dask_backend import run_on_dask
+    from elegant_mj.experiments.dask_backend import run_on_dask
 
     monkeypatch.setitem(sys.modules, "distributed", None)  # import distributed -> ImportError
     with pytest.raises(ConfigError, match=r"elegant-mj\[dask\]"):

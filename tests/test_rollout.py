@@ -15,9 +15,11 @@ import numpy as np
 import pytest
 
 from elegant_mj import env as E
-from elegant_mj import rollout as R
 from elegant_mj.cli import main
+from elegant_mj.cli import rollout as R
+from elegant_mj.config import Config
 from elegant_mj.errors import ConfigError
+from elegant_mj.sim.trial import d0_for_trial
 
 SHORT = ["--set", "trial.timeout_cycles=2"]
 """Two-cycle episodes (1000 steps): every policy times out long before the obstacle."""
@@ -45,7 +47,7 @@ def test_cpg_rollout_writes_one_line_per_episode(tmp_path, capsys):
         assert r["policy"] == "cpg" and r["outcome"] == "timeout" and r["discount"] == 1.0
         assert r["steps"] == 1000 and r["return"] > 0.0  # the belt moved in swing
         assert {"d0", "reflexes", "footfalls", "error", "sim_time_s"} <= set(r)
-    assert recs[0]["d0"] == E.d0_for_trial(E.Config(), 3, 0)
+    assert recs[0]["d0"] == d0_for_trial(Config(), 3, 0)
     assert np.array_equal(np.load(out / "weights.npy"), np.zeros(40))  # cpg never learns
     assert "scale = 0.8" in (out / "config.toml").read_text()
     summary = capsys.readouterr().out.strip().splitlines()[-1]
@@ -127,7 +129,7 @@ def test_mcap_uses_the_logger_or_says_it_is_missing(tmp_path, capsys):
     code = main(["rollout", "--policy", "cpg", "--episodes", "2", "--mcap", "--out", str(out),
                  *SHORT])
     try:
-        from elegant_mj.mcap_log import run_logger  # noqa: F401
+        from elegant_mj.logs.mcap_log import run_logger  # noqa: F401
     except ImportError:
         _one_line_error(capsys, code, "MCAP logging is not available")
         return
@@ -143,7 +145,7 @@ def test_mcap_uses_the_logger_or_says_it_is_missing(tmp_path, capsys):
 
 
 def test_mcap_needs_an_output_directory(capsys):
-    pytest.importorskip("elegant_mj.mcap_log")
+    pytest.importorskip("elegant_mj.logs.mcap_log")
     _one_line_error(capsys, main(["rollout", "--mcap", *SHORT]), "--mcap needs --out")
 
 
@@ -182,7 +184,8 @@ def test_cli_video(tmp_path, capsys):
 @pytest.mark.skipif(ctypes.util.find_library("OSMesa") is None, reason="libosmesa6 missing")
 def test_video_with_osmesa_in_a_fresh_process(tmp_path):
     code = textwrap.dedent("""
-        from elegant_mj import env as E, rollout as R
+        from elegant_mj import env as E
+        from elegant_mj.cli import rollout as R
         env = E.load()
         video = R.VideoRecorder(env, {path!r})
         R.rollout(env, R.RandomPolicy(env, 0), 1, video=video, step_limit=40)
@@ -207,10 +210,10 @@ def test_video_recorder_refuses_other_suffixes(calibration):
 
 def test_frames_for_mcap_match_the_batch_loop(cfg, params, calibration):
     """Rollout frames (what --mcap logs) are the batch loop's frames, field for field."""
-    from elegant_mj.trial import TrialRunner
+    from elegant_mj.sim.trial import TrialRunner
 
     runner = TrialRunner(cfg, params, log_every=10)
-    res = runner.run(E.d0_for_trial(cfg, 0, 0))
+    res = runner.run(d0_for_trial(cfg, 0, 0))
     env = E.load(calibration=calibration)
     policy = E.elegant_policy(env)
     frames = R.FrameRecorder(env, policy, 10, E.max_steps(cfg))

@@ -22,15 +22,15 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from elegant_mj.calibration import calibrate, params_for
 from elegant_mj.config import Config
-from elegant_mj.trial import TrialRunner, d0_for_trial
+from elegant_mj.sim.calibration import calibrate, params_for
+from elegant_mj.sim.trial import TrialRunner, d0_for_trial
 
 
 def _recorded_controls(cfg: Config, cal: Any, trials: int, first: int) -> list[tuple[float,
                                                                                    np.ndarray]]:
     """(d0, controls) of closed-loop trials with the default weights-at-zero controller."""
-    from elegant_mj import kernel as K
+    from elegant_mj.sim import kernel as K
 
     rec = TrialRunner(cfg, params_for(cfg, cal), log_every=1)
     out = []
@@ -48,7 +48,7 @@ def _recorded_controls(cfg: Config, cal: Any, trials: int, first: int) -> list[t
 
 
 def _bare_replay(runner: TrialRunner, recorded: list[tuple[float, np.ndarray]]) -> float:
-    from elegant_mj import kernel as K
+    from elegant_mj.sim import kernel as K
 
     ph = runner.physics
     m, d = ph.model.ptr, ph.data.ptr
@@ -125,20 +125,11 @@ def run_bench(cfg: Config | None = None, repeats: int = 5, trials: int = 10) -> 
 
 
 def _extra_paths(cfg: Config, cal: Any, trials: int) -> dict[str, Any]:
-    """Other measured paths, registered by modules that may not be installed yet."""
-    paths: dict[str, Any] = {}
-    try:
-        from elegant_mj.env import bench_env_path
-    except ImportError:
-        pass
-    else:
-        paths["env"] = bench_env_path(cfg, cal)
-    try:
-        from elegant_mj.mcap_log import bench_logging_paths
-    except ImportError:
-        pass
-    else:
-        paths.update(bench_logging_paths(cfg, cal, trials=trials))
+    from elegant_mj.bench.env_path import bench_env_path
+    from elegant_mj.bench.logging_path import bench_logging_paths
+
+    paths: dict[str, Any] = {"env": bench_env_path(cfg, cal)}
+    paths.update(bench_logging_paths(cfg, cal, trials=trials))
     return paths
 
 

@@ -37,12 +37,9 @@ import json
 import math
 import os
 import platform
-import shutil
 import signal
 import struct
-import tempfile
 import threading
-import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from functools import partial
@@ -58,10 +55,9 @@ from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 from google.protobuf.descriptor import Descriptor, FieldDescriptor
 from mcap_protobuf.schema import build_file_descriptor_set
 
-from controllers import layout as L
-from elegant_mj import kernel as K
 from elegant_mj.config import Config, to_dict
-from elegant_mj.mcap_tools import (
+from elegant_mj.controllers import layout as L
+from elegant_mj.logs.mcap_tools import (
     CHUNK_SIZE,
     LOG_TIME_AT,
     MAGIC,
@@ -74,7 +70,8 @@ from elegant_mj.mcap_tools import (
     message_record,
     signals_deferred,
 )
-from elegant_mj.model import XML_UNIT, build_model
+from elegant_mj.sim import kernel as K
+from elegant_mj.sim.model import XML_UNIT, build_model
 
 GAP_S = 1.0
 """Simulated seconds of silence between two trials on the log's timeline (at least)."""
@@ -855,7 +852,7 @@ class McapRunLogger:
     # -- logging --------------------------------------------------------------------------------
     def trial(self, index: int, result: Any, weights: np.ndarray | None = None) -> None:
         """Log one finished trial: a `TrialResult` (frames, reflexes, record()) and the weights
-        after it. This is the `logger` hook of `elegant_mj.runner.learn`."""
+        after it. This is the `logger` hook of `elegant_mj.sim.runner.learn`."""
         summary = result.record(index) if hasattr(result, "record") else {}
         steps = getattr(result, "physics_steps", None)
         self.episode(index, result.frames, reflexes=list(result.reflexes), weights=weights,
@@ -1008,7 +1005,7 @@ def _restore_sigterm(old: Any) -> None:
 def run_logger(cfg: Config, path: str | Path, **kwargs: Any) -> McapRunLogger:
     """The logger of one learning run, writing `path` (the CLI's `learn --mcap`)."""
     if "calibration" not in kwargs:
-        from elegant_mj.calibration import calibrate
+        from elegant_mj.sim.calibration import calibrate
 
         kwargs["calibration"] = calibrate(cfg)  # cached: learn() reuses it
     return McapRunLogger(path, cfg, **kwargs)
@@ -1023,42 +1020,3 @@ def optional_logger(cfg: Config, path: str | Path, **kwargs: Any) -> Iterator[An
     finally:
         if logger is not None:
             logger.close()
-
-
-# ---- bench --------------------------------------------------------------------------------------
-def bench_logging_paths(cfg: Config, cal: Any, trials: int = 10) -> dict[str, Callable[[], float]]:
-    """For `elegant-mj bench`: "logging" runs what the closed-loop path runs (a fresh runner,
-    trials 0 .. trials-1) with logging at the default rate into a temporary file, and returns
-    physics steps per second, closing the file included; "logging_bytes_per_sim_s" is the last
-    file's size per simulated second."""
-    from elegant_mj.calibration import params_for
-    from elegant_mj.trial import TrialRunner, d0_for_trial
-
-    geometry = LegGeometry.from_config(cfg)
-    tmp = Path(tempfile.mkdtemp(prefix="elegant_mj_bench_"))
-    atexit.register(shutil.rmtree, tmp, True)
-    last = {"calls": 0, "bytes": 0.0, "sim_s": 0.0}
-
-    def logging() -> float:
-        path = tmp / f"bench{last['calls']}.mcap"
-        last["calls"] += 1
-        runner = TrialRunner(cfg, params_for(cfg, cal), log_every=log_every_for(cfg))
-        logger = McapRunLogger(path, cfg, geometry=geometry, calibration=cal, resume=False,
-                               install_sigterm=False, source="bench")
-        steps = 0
-        t0 = time.perf_counter()
-        for i in range(trials):
-            res = runner.run(d0_for_trial(cfg, 0, i))
-            logger.trial(i + 1, res, runner.weights)
-            steps += res.physics_steps
-        logger.close()
-        elapsed = time.perf_counter() - t0
-        last["bytes"] = float(path.stat().st_size)
-        last["sim_s"] = steps * cfg.model.timestep
-        path.unlink()
-        return steps / elapsed
-
-    def bytes_per_sim_s() -> float:
-        return last["bytes"] / last["sim_s"] if last["sim_s"] else 0.0
-
-    return {"logging": logging, "logging_bytes_per_sim_s": bytes_per_sim_s}

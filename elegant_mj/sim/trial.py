@@ -7,13 +7,13 @@ from typing import Any
 
 import numpy as np
 
-from controllers import REFLEX_NAMES, ElegantStepper, StepperParams
-from elegant_mj import kernel as K
-from elegant_mj import sensing as S
 from elegant_mj.config import Config
+from elegant_mj.controllers import REFLEX_NAMES, ElegantStepper, StepperParams
 from elegant_mj.errors import SimulationError
-from elegant_mj.model import Obstacle
-from elegant_mj.physics import LegPhysics
+from elegant_mj.sim import kernel as K
+from elegant_mj.sim import sensing as S
+from elegant_mj.sim.model import Obstacle
+from elegant_mj.sim.physics import LegPhysics
 
 
 @dataclass

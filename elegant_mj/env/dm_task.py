@@ -57,9 +57,8 @@ from __future__ import annotations
 import copy
 import dataclasses
 import math
-import time
 from collections import OrderedDict
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -68,15 +67,15 @@ import numpy as np
 from dm_control.rl import control
 from dm_env import specs
 
-from controllers import REFLEX_NAMES, ElegantStepper, StepperParams
-from controllers._jit import njit
-from elegant_mj import sensing as S
-from elegant_mj.calibration import Calibration, calibrate, params_for
 from elegant_mj.config import Config, apply_overrides, physics_key, resolve, validate
+from elegant_mj.controllers import REFLEX_NAMES, ElegantStepper, StepperParams
+from elegant_mj.controllers._jit import njit
 from elegant_mj.errors import ConfigError
-from elegant_mj.model import Obstacle
-from elegant_mj.physics import LegPhysics
-from elegant_mj.trial import d0_for_trial
+from elegant_mj.sim import sensing as S
+from elegant_mj.sim.calibration import Calibration, calibrate, params_for
+from elegant_mj.sim.model import Obstacle
+from elegant_mj.sim.physics import LegPhysics
+from elegant_mj.sim.trial import d0_for_trial
 
 OBSERVATION_KEYS = ("range", "foot_height", "hip_angle", "hip_velocity", "flex", "foot_down",
                     "obstacle_force", "reflex")
@@ -435,33 +434,3 @@ def elegant_policy(env: control.Environment, weights: np.ndarray | None = None,
     stepper = ElegantStepper(params, weights=weights, seed=task.seed if seed is None else seed,
                              max_steps=max_steps(task.cfg))
     return StepperPolicy(env, stepper)
-
-
-# ---- benchmark -----------------------------------------------------------------------------------
-BENCH_ENV_STEPS = 20000
-
-
-def bench_env_path(cfg: Config, cal: Calibration,
-                   steps: int = BENCH_ENV_STEPS) -> Callable[[], float]:
-    """A callable that runs `steps` environment steps with the learning `ElegantStepper` (all of
-    dm_env's per-step work: specs-free step, task hooks, observation dicts) and returns
-    physics steps per second. Episodes continue across calls."""
-    env = load(config=cfg, calibration=cal)
-    policy = elegant_policy(env)
-    ts = env.reset()
-    for _ in range(200):  # compile and warm up
-        ts = env.step(policy.act(ts.observation))
-    state = {"ts": env.reset()}
-
-    def run() -> float:
-        ts = state["ts"]
-        t0 = time.perf_counter()
-        for _ in range(steps):
-            if ts.last():
-                ts = env.reset()
-            ts = env.step(policy.act(ts.observation))
-        rate = steps / (time.perf_counter() - t0)
-        state["ts"] = ts
-        return rate
-
-    return run

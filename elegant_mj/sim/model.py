@@ -16,8 +16,9 @@ import mujoco
 import numpy as np
 
 from elegant_mj.config import Config
+from elegant_mj.models import models_dir
 
-MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
+MODELS_DIR = models_dir()
 SCENE_XML = MODELS_DIR / "scene.xml"
 XML_UNIT = 0.05
 """Metres per paper unit that the XML files are written in."""

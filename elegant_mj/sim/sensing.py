@@ -2,7 +2,7 @@
 the trial's bookkeeping.
 
 These functions are compiled with numba and run on flat arrays, so that the batch runner's
-compiled loop and the dm_control task call one implementation. `elegant_mj.physics` builds the
+compiled loop and the dm_control task call one implementation. `elegant_mj.sim.physics` builds the
 index map `idx` and the trial parameters `tp` once per model.
 """
 
@@ -12,8 +12,8 @@ import math
 
 import numpy as np
 
-from controllers._jit import njit
-from controllers.layout import REFLEX_NONE, REFLEX_PE, REFLEX_PP
+from elegant_mj.controllers._jit import njit
+from elegant_mj.controllers.layout import REFLEX_NONE, REFLEX_PE, REFLEX_PP
 
 # Index map into sensordata, built by LegPhysics.
 I_Q = 0

@@ -15,10 +15,10 @@ import math
 import numpy as np
 from numba import njit
 
-from controllers import layout as L
-from controllers.stepper import controller_step
-from elegant_mj import sensing as S
-from elegant_mj.native import mj_step
+from elegant_mj.controllers import layout as L
+from elegant_mj.controllers.stepper import controller_step
+from elegant_mj.sim import sensing as S
+from elegant_mj.sim.native import mj_step
 
 # Fields of one logged frame (every `log_every` physics steps).
 F_TIME = 0

@@ -13,6 +13,7 @@ import sys
 from pathlib import Path
 from typing import NoReturn
 
+from elegant_mj import __version__
 from elegant_mj.config import Config, resolve, set_value, validate
 from elegant_mj.errors import ElegantError
 
@@ -53,6 +54,7 @@ def _int(text: str) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     ap = _Parser(prog="elegant-mj", description="Elegant stepping on a physical MuJoCo leg.")
+    ap.add_argument("--version", action="version", version=f"elegant-mj {__version__}")
     sub = ap.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     p = sub.add_parser("learn", help="one learning run")
@@ -121,7 +123,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _cmd_learn(args: argparse.Namespace) -> None:
-    from elegant_mj.runner import learn, load_weights
+    from elegant_mj.sim.runner import learn, load_weights
 
     cfg = _resolve(args, **{"trial.scale": args.scale, "run.trials": args.trials,
                             "run.seed": args.seed})
@@ -130,7 +132,7 @@ def _cmd_learn(args: argparse.Namespace) -> None:
     weights = load_weights(args.weights, cfg.controller.n_cells) if args.weights else None
     hook = None
     if cfg.log.mcap:
-        from elegant_mj.mcap_log import run_logger
+        from elegant_mj.logs.mcap_log import run_logger
 
         hook = run_logger(cfg, Path(args.out) / "log.mcap")
     try:
@@ -144,7 +146,7 @@ def _cmd_learn(args: argparse.Namespace) -> None:
 
 
 def _cmd_experiment(args: argparse.Namespace) -> None:
-    from experiments import registry
+    from elegant_mj.experiments import registry
 
     cfg = _resolve(args, **{"run.trials": args.trials})
     registry.run_experiment(args.name, cfg, Path(args.out), seeds=args.seeds,
@@ -152,7 +154,7 @@ def _cmd_experiment(args: argparse.Namespace) -> None:
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> None:
-    from experiments.reproduce import reproduce
+    from elegant_mj.experiments.reproduce import reproduce
 
     cfg = _resolve(args)
     reproduce(cfg, Path(args.out), full=args.full, workers=args.workers, backend=args.backend,
@@ -160,7 +162,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> None:
 
 
 def _cmd_model(args: argparse.Namespace) -> None:
-    from elegant_mj.model import export_xml
+    from elegant_mj.sim.model import export_xml
 
     cfg = _resolve(args, **{"trial.scale": args.scale})
     export_xml(cfg, args.path)
@@ -168,20 +170,20 @@ def _cmd_model(args: argparse.Namespace) -> None:
 
 
 def _cmd_bench(args: argparse.Namespace) -> None:
-    from elegant_mj.bench import main_bench
+    from elegant_mj.bench.main import main_bench
 
     main_bench(_resolve(args), repeats=max(1, args.repeats), trials=max(1, args.trials))
 
 
 def _cmd_rollout(args: argparse.Namespace) -> None:
-    from elegant_mj.rollout import rollout_command
+    from elegant_mj.cli.rollout import rollout_command
 
     cfg = _resolve(args, **{"trial.scale": args.scale})
     rollout_command(cfg, args)
 
 
 def _cmd_log(args: argparse.Namespace) -> None:
-    from elegant_mj import mcap_tools
+    from elegant_mj.logs import mcap_tools
 
     if args.log_command == "info":
         mcap_tools.print_info(args.file)

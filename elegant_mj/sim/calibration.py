@@ -16,10 +16,10 @@ from pathlib import Path
 
 import numpy as np
 
-from elegant_mj import kernel as K
 from elegant_mj.config import Config, physics_key
 from elegant_mj.errors import SimulationError
-from elegant_mj.trial import TrialRunner, stepper_params
+from elegant_mj.sim import kernel as K
+from elegant_mj.sim.trial import TrialRunner, stepper_params
 
 CALIBRATION_CYCLES = 12
 SETTLE_CYCLES = 3

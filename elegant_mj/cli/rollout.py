@@ -8,7 +8,7 @@ Policies:
 Outputs in `--out DIR`: `rollouts.jsonl` (one line per episode, flushed as it ends: return,
 outcome, steps, reflexes, footfalls), `config.toml`, and `weights.npy` for the controller
 policies. `--video FILE.mp4` renders the side camera offscreen at about 30 frames per simulated
-second. `--mcap` writes `DIR/log.mcap` through `elegant_mj.mcap_log`, if it is installed.
+second. `--mcap` writes `DIR/log.mcap` through `elegant_mj.logs.mcap_log`, if it is installed.
 """
 
 from __future__ import annotations
@@ -24,12 +24,12 @@ from typing import IO, Any, Protocol
 import numpy as np
 from dm_control.rl import control
 
-from elegant_mj import kernel as K
 from elegant_mj.config import Config, save_toml
 from elegant_mj.env import ElegantSteppingTask, StepperPolicy, elegant_policy, load, max_steps
 from elegant_mj.errors import ConfigError, SimulationError
-from elegant_mj.runner import load_weights, save_weights
-from elegant_mj.trial import TrialResult
+from elegant_mj.sim import kernel as K
+from elegant_mj.sim.runner import load_weights, save_weights
+from elegant_mj.sim.trial import TrialResult
 
 POLICIES = ("elegant", "cpg", "random")
 VIDEO_FPS = 30.0
@@ -123,9 +123,9 @@ class VideoRecorder:
 
 # ---- MCAP ----------------------------------------------------------------------------------------
 def mcap_logger(env: control.Environment, out: Path | None) -> Any:
-    """`elegant_mj.mcap_log.run_logger` writing DIR/log.mcap, or ConfigError if it is missing."""
+    """`run_logger` writing DIR/log.mcap."""
     try:
-        from elegant_mj import mcap_log
+        from elegant_mj.logs import mcap_log
     except ImportError:
         raise ConfigError("MCAP logging is not available") from None
     make = getattr(mcap_log, "run_logger", None)

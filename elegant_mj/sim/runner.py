@@ -25,10 +25,10 @@ from typing import Any
 
 import numpy as np
 
-from elegant_mj.calibration import Calibration, calibrate, params_for
 from elegant_mj.config import Config, save_toml
 from elegant_mj.errors import WeightsError
-from elegant_mj.trial import TrialResult, TrialRunner, d0_for_trial
+from elegant_mj.sim.calibration import Calibration, calibrate, params_for
+from elegant_mj.sim.trial import TrialResult, TrialRunner, d0_for_trial
 
 
 @dataclass

@@ -10,9 +10,9 @@ import numpy as np
 from dm_control import mujoco as dm_mujoco
 from dm_control.mujoco.wrapper import MjModel
 
-from elegant_mj import sensing as S
 from elegant_mj.config import Config
-from elegant_mj.model import FIRST_OBSTACLE_LOCAL_M, XML_UNIT, Obstacle, build_model
+from elegant_mj.sim import sensing as S
+from elegant_mj.sim.model import FIRST_OBSTACLE_LOCAL_M, XML_UNIT, Obstacle, build_model
 
 
 class LegPhysics(dm_mujoco.Physics):

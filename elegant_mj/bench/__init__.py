@@ -1,0 +1,1 @@
+"""`elegant-mj bench`: every throughput and overhead figure, measured as ratios within one run."""

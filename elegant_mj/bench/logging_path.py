@@ -1,0 +1,51 @@
+"""Benchmark path: the closed loop with MCAP logging at the default rate."""
+
+from __future__ import annotations
+
+import atexit
+import shutil
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from elegant_mj.config import Config
+from elegant_mj.logs.mcap_log import LegGeometry, McapRunLogger, log_every_for
+from elegant_mj.sim.calibration import params_for
+from elegant_mj.sim.trial import TrialRunner, d0_for_trial
+
+
+def bench_logging_paths(cfg: Config, cal: Any, trials: int = 10) -> dict[str, Callable[[], float]]:
+    """For `elegant-mj bench`: "logging" runs what the closed-loop path runs (a fresh runner,
+    trials 0 .. trials-1) with logging at the default rate into a temporary file, and returns
+    physics steps per second, closing the file included; "logging_bytes_per_sim_s" is the last
+    file's size per simulated second."""
+    geometry = LegGeometry.from_config(cfg)
+    tmp = Path(tempfile.mkdtemp(prefix="elegant_mj_bench_"))
+    atexit.register(shutil.rmtree, tmp, True)
+    last = {"calls": 0, "bytes": 0.0, "sim_s": 0.0}
+
+    def logging() -> float:
+        path = tmp / f"bench{last['calls']}.mcap"
+        last["calls"] += 1
+        runner = TrialRunner(cfg, params_for(cfg, cal), log_every=log_every_for(cfg))
+        logger = McapRunLogger(path, cfg, geometry=geometry, calibration=cal, resume=False,
+                               install_sigterm=False, source="bench")
+        steps = 0
+        t0 = time.perf_counter()
+        for i in range(trials):
+            res = runner.run(d0_for_trial(cfg, 0, i))
+            logger.trial(i + 1, res, runner.weights)
+            steps += res.physics_steps
+        logger.close()
+        elapsed = time.perf_counter() - t0
+        last["bytes"] = float(path.stat().st_size)
+        last["sim_s"] = steps * cfg.model.timestep
+        path.unlink()
+        return steps / elapsed
+
+    def bytes_per_sim_s() -> float:
+        return last["bytes"] / last["sim_s"] if last["sim_s"] else 0.0
+
+    return {"logging": logging, "logging_bytes_per_sim_s": bytes_per_sim_s}

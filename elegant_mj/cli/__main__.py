@@ -1,0 +1,5 @@
+"""`python -m elegant_mj.cli` is the `elegant-mj` command."""
+
+from elegant_mj.cli.main import main
+
+raise SystemExit(main())

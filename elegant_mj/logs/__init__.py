@@ -1,0 +1,1 @@
+"""MCAP logs for Foxglove: writing a run's log, and reading, summarising and recovering logs."""
