@@ -1,0 +1,84 @@
+"""Typed, validated configuration: one dataclass tree, loadable from TOML, overridable per field.
+
+Every default documents its unit and where it comes from; `docs/MODEL_DEVIATIONS.md` lists the
+ones that differ from the paper and why. `paper_preset()` gives the paper's literal constants.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+
+from elegant_mj.config.io import (
+    apply_overrides,
+    load_toml,
+    merge_dict,
+    save_toml,
+    set_value,
+    to_dict,
+)
+from elegant_mj.config.presets import PRESETS, paper_preset
+from elegant_mj.config.schema import (
+    Config,
+    ControllerConfig,
+    LogConfig,
+    ModelConfig,
+    RunConfig,
+    TrialConfig,
+)
+from elegant_mj.config.validate import validate
+from elegant_mj.errors import ConfigError
+
+__all__ = [
+    "PRESETS",
+    "Config",
+    "ControllerConfig",
+    "LogConfig",
+    "ModelConfig",
+    "RunConfig",
+    "TrialConfig",
+    "apply_overrides",
+    "load_toml",
+    "merge_dict",
+    "paper_preset",
+    "physics_key",
+    "resolve",
+    "save_toml",
+    "set_value",
+    "to_dict",
+    "validate",
+]
+
+
+def resolve(preset: str = "default", config_file: str | Path | None = None,
+            overrides: list[str] | None = None) -> Config:
+    """Preset, then TOML file, then `--set` overrides, then validation."""
+    if preset not in PRESETS:
+        raise ConfigError(f"unknown preset {preset!r} (choose from default, paper)")
+    cfg = PRESETS[preset]()
+    if config_file is not None:
+        cfg = load_toml(config_file, base=cfg if preset != "default" else None)
+    apply_overrides(cfg, overrides or [])
+    return validate(cfg)
+
+
+def physics_key(cfg: Config) -> str:
+    """Hash of everything that determines the calibration (amplitudes and stride length):
+    the model and CPG fields, and the MJCF files themselves."""
+    c = cfg.controller
+    from elegant_mj.models import models_dir
+
+    models = models_dir()
+    xml = {p.name: hashlib.sha256(p.read_bytes()).hexdigest()
+           for p in sorted(models.glob("*.xml"))}
+    relevant = {
+        "mjcf": xml,
+        "model": to_dict(cfg)["model"],
+        "controller": {k: getattr(c, k) for k in (
+            "period", "softness", "tonic_bl", "bl_max", "peak_height", "lift_reflex_height",
+            "pp_lift_height")},
+        "version": 3,
+    }
+    blob = json.dumps(relevant, sort_keys=True).encode()
+    return hashlib.sha256(blob).hexdigest()[:16]

@@ -1,0 +1,144 @@
+"""Setting fields by dotted path, `--set key=value` overrides, and TOML load/save."""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+from dataclasses import fields
+from pathlib import Path
+from typing import Any
+
+import tomli_w
+
+from elegant_mj.config.presets import PRESETS
+from elegant_mj.config.schema import Config
+from elegant_mj.errors import ConfigError
+
+
+def to_dict(cfg: Config) -> dict[str, Any]:
+    return dataclasses.asdict(cfg)
+
+
+def _field_types(obj: Any) -> dict[str, Any]:
+    return {f.name: f for f in fields(obj)}
+
+
+def _coerce(path: str, current: Any, value: Any) -> Any:
+    """Coerce `value` to the type of the field's current value, or raise ConfigError."""
+    if isinstance(current, bool):
+        if isinstance(value, bool):
+            return value
+        if isinstance(value, str) and value.lower() in ("true", "false", "1", "0", "yes", "no"):
+            return value.lower() in ("true", "1", "yes")
+        raise ConfigError(f"{path} must be true or false, got {value!r}")
+    if isinstance(current, int):
+        if isinstance(value, bool):
+            raise ConfigError(f"{path} must be an integer, got {value!r}")
+        if isinstance(value, int):
+            return value
+        if isinstance(value, float) and value.is_integer():
+            return int(value)
+        if isinstance(value, str):
+            try:
+                return int(value)
+            except ValueError:
+                pass
+        raise ConfigError(f"{path} must be an integer, got {value!r}")
+    if isinstance(current, float):
+        if isinstance(value, bool):
+            raise ConfigError(f"{path} must be a number, got {value!r}")
+        if isinstance(value, int | float):
+            return float(value)
+        if isinstance(value, str):
+            try:
+                return float(value)
+            except ValueError:
+                pass
+        raise ConfigError(f"{path} must be a number, got {value!r}")
+    if isinstance(current, str):
+        if isinstance(value, str):
+            return value
+        raise ConfigError(f"{path} must be a string, got {value!r}")
+    raise ConfigError(f"{path} cannot be set")  # pragma: no cover
+
+
+def set_value(cfg: Config, path: str, value: Any) -> None:
+    """Set one field by its dotted path (`controller.epsilon`), coercing and checking its type."""
+    parts = path.split(".")
+    obj: Any = cfg
+    for i, part in enumerate(parts):
+        known = _field_types(obj)
+        if part not in known:
+            where = ".".join(parts[:i]) or "the top level"
+            names = ", ".join(sorted(known))
+            raise ConfigError(f"unknown configuration key {path!r} (in {where}: {names})")
+        if i == len(parts) - 1:
+            current = getattr(obj, part)
+            if dataclasses.is_dataclass(current):
+                raise ConfigError(f"{path} is a section; set one of its fields")
+            setattr(obj, part, _coerce(path, current, value))
+        else:
+            obj = getattr(obj, part)
+            if not dataclasses.is_dataclass(obj):
+                raise ConfigError(f"unknown configuration key {path!r}")
+
+
+def _parse_literal(text: str) -> Any:
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+def apply_overrides(cfg: Config, overrides: list[str]) -> None:
+    """Apply `key=value` strings, as given to `--set`."""
+    for item in overrides:
+        if "=" not in item:
+            raise ConfigError(f"--set expects key=value, got {item!r}")
+        key, text = item.split("=", 1)
+        set_value(cfg, key.strip(), _parse_literal(text.strip()))
+
+
+def _merge(cfg: Config, data: dict[str, Any], prefix: str = "") -> None:
+    for key, value in data.items():
+        path = f"{prefix}{key}"
+        if isinstance(value, dict):
+            obj: Any = cfg
+            for part in path.split("."):
+                known = _field_types(obj)
+                if part not in known or not dataclasses.is_dataclass(getattr(obj, part)):
+                    raise ConfigError(f"unknown configuration section {path!r}")
+                obj = getattr(obj, part)
+            _merge(cfg, value, prefix=f"{path}.")
+        else:
+            set_value(cfg, path, value)
+
+
+def merge_dict(cfg: Config, data: dict[str, Any]) -> Config:
+    """Apply a nested dict (as read from TOML) onto `cfg`; unknown keys raise ConfigError."""
+    _merge(cfg, data)
+    return cfg
+
+
+def load_toml(path: str | Path, base: Config | None = None) -> Config:
+    """Load a TOML file over `base` (or over the preset the file names, or the defaults)."""
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ConfigError(f"cannot read config file {p}: {exc.strerror or exc}") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"malformed TOML in {p}: {exc}") from None
+    preset = data.get("preset")
+    if base is None:
+        if preset is not None and preset not in PRESETS:
+            raise ConfigError(f"unknown preset {preset!r} in {p} (choose from default, paper)")
+        base = PRESETS[preset or "default"]()
+    _merge(base, data)
+    return base
+
+
+def save_toml(cfg: Config, path: str | Path) -> None:
+    Path(path).write_text(tomli_w.dumps(to_dict(cfg)), encoding="utf-8")

@@ -1,0 +1,181 @@
+"""The configuration tree: one dataclass per section, every default documented with its unit and
+where it comes from, and the valid range or choices of every field.
+
+`docs/MODEL_DEVIATIONS.md` lists the defaults that differ from the paper and why.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+
+@dataclass
+class ModelConfig:
+    """Mechanics (MODEL.md §2). Lengths are in paper units u unless a field says otherwise."""
+
+    unit_length: float = 0.05
+    """Metres per paper unit u. 0.05 m makes the hip 0.30 m high: a cat-sized hindlimb."""
+    timestep: float = 0.002
+    """MuJoCo step, s. The controller is stepped every physics step with this dt."""
+    tau_flex: float = 0.03
+    """Muscle time constant of eq. 1, s (paper: 5.0 = 5 Euler steps of 0.01 s = 0.05 s of lag
+    from Lift to foot height). The servo and stance preload add about 0.03 s of their own, so
+    0.03 s here gives the paper's total Lift-to-foot lag (docs/MODEL_DEVIATIONS.md)."""
+    belt_speed: float = 4.0
+    """Belt speed toward the leg while the foot is in the air, u/s (the paper's dx/dt = 4 F)."""
+    belt_force_limit: float = 5.0
+    """Belt actuator force limit, N: an obstacle that hits the leg stalls the belt."""
+    servo_kp: float = 60.0
+    """Hip position-servo stiffness, N m/rad: drives q to Flex."""
+    servo_kv: float = 1.2
+    """Hip position-servo damping, N m s/rad."""
+    stance_preload: float = 0.1
+    """Servo set-point offset, rad: at Flex = 0 the servo holds the leg on its q = 0 stop, as
+    body weight would; the foot lifts once Flex exceeds it."""
+
+
+@dataclass
+class ControllerConfig:
+    """CPG, range encoder, STM, BLN and learning (MODEL.md §3)."""
+
+    period: float = 1.0
+    """CPG period P, s."""
+    softness: float = 0.05
+    """Width of the Lift ramps, fraction of P."""
+    tonic_bl: float = 0.25
+    """Tonic burst length T_bl, fraction of P (paper: 0.25)."""
+    bl_min: float = 0.05
+    """Lower clip of bl (paper: bl- = 0.3; see deviations)."""
+    bl_max: float = 0.55
+    """Upper clip of bl (paper: bl+ = 0.3; see deviations)."""
+    authority: float = 0.5
+    """BLN authority a_bl of eq. 6 (paper: 0.5)."""
+    tau_bl: float = 1.0 / 3.0
+    """BLN time constant, s (paper: 1/3)."""
+    tau_stm: float = 1.0
+    """STM time constant of eq. 2, s (paper: 1.0)."""
+    tau_act: float = 1.0
+    """Eligibility-trace time constant of eq. 4, s (paper: 1.0)."""
+    n_cells: int = 40
+    """Range-encoder cells N (paper: not given; Fig. 7 shows indices up to about 30)."""
+    cell_width: float = 0.1
+    """Width of one range cell, nominal strides S (paper: 0.1)."""
+    learning_rate: float = 0.3
+    """a_act of eq. 7 (paper: 0.0005). Calibrated by `experiments/calibrate_learning.py`."""
+    epsilon: float = 2.5
+    """epsilon of eq. 7 (paper: 0.1). Calibrated by `experiments/calibrate_learning.py`:
+    a larger epsilon keeps the rule from feeding only the weights that are already large."""
+    trace_source: str = "stm"
+    """What the eligibility trace of eq. 4 follows: "stm" (x_STM, default) or "synapse"
+    (s_i = w_i x_STM, the paper's literal eq. 4, which never leaves 0 from w = 0)."""
+    peak_height: float = 1.0
+    """Peak foot height at the largest bl without the lift reflex, u. Sets the Lift amplitude."""
+    lift_reflex_height: float = 2.0
+    """Peak foot height of a swing started within `lift_reflex_range` of the obstacle, u
+    (MODEL.md: 1.5). 2.0 widens the physical leg's clearance window at scale 1.2 from about
+    0.17 S to 0.23 S, near the kinematic model's (experiments/clearance_window.py)."""
+    lift_reflex_range: float = 1.0
+    """Range below which the lift reflex fires at burst onset, S."""
+    pp_lift_height: float = 2.5
+    """Paw-placement response: the extra flexion targets this foot height, u."""
+    pp_hold: float = 0.15
+    """Paw-placement response lasts at least this long, s (or to the burst end if later)."""
+    phase_pulse: float = 0.02
+    """Width of the CPG's Phase pulse at cycle start, fraction of P."""
+    range_noise: float = 0.0
+    """Standard deviation of Gaussian noise added to the range reading, S (seeded)."""
+
+
+@dataclass
+class TrialConfig:
+    """The trial protocol (MODEL.md §4)."""
+
+    scale: float = 1.2
+    """Obstacle scale: the box is 0.2 scale u wide and 1.0 scale u high (paper: 0.2-1.5)."""
+    d0_min: float = 6.0
+    """Nearest start distance of the foot from the obstacle's near face, S."""
+    d0_max: float = 7.0
+    """Farthest start distance, S."""
+    timeout_cycles: int = 25
+    """A trial that has not ended after this many CPG cycles is a timeout."""
+    debounce: float = 0.03
+    """A contact must be absent this long, s, before a new contact episode (and reflex) starts."""
+    stall_cycles: float = 3.0
+    """Continuous obstacle contact this long, in cycles, ends the trial as "failed"."""
+
+
+@dataclass
+class RunConfig:
+    """One learning run."""
+
+    trials: int = 150
+    """Learning cycles (trials) in the run."""
+    seed: int = 0
+    """Seed of start distances and range noise."""
+
+
+@dataclass
+class LogConfig:
+    """MCAP logging."""
+
+    mcap: bool = False
+    """Write an MCAP log of the run."""
+    rate_hz: float = 100.0
+    """Logged frames per simulated second (every k-th physics step, k = 1/(rate dt))."""
+
+
+@dataclass
+class Config:
+    model: ModelConfig = field(default_factory=ModelConfig)
+    controller: ControllerConfig = field(default_factory=ControllerConfig)
+    trial: TrialConfig = field(default_factory=TrialConfig)
+    run: RunConfig = field(default_factory=RunConfig)
+    log: LogConfig = field(default_factory=LogConfig)
+    preset: str = "default"
+    """Name of the preset the configuration started from ("default" or "paper")."""
+
+
+# (low, high, low_inclusive, high_inclusive) for every numeric field.
+_RANGES: dict[str, tuple[float, float, bool, bool]] = {
+    "model.unit_length": (0.005, 1.0, True, True),
+    "model.timestep": (1e-5, 0.01, True, True),
+    "model.tau_flex": (1e-3, 100.0, True, True),
+    "model.belt_speed": (0.0, 100.0, False, True),
+    "model.belt_force_limit": (0.0, 1e4, False, True),
+    "model.servo_kp": (0.0, 1e5, False, True),
+    "model.servo_kv": (0.0, 1e4, True, True),
+    "model.stance_preload": (0.0, 0.5, True, True),
+    "controller.period": (0.05, 100.0, True, True),
+    "controller.softness": (0.0, 0.3, True, True),
+    "controller.tonic_bl": (0.0, 0.9, False, True),
+    "controller.bl_min": (0.0, 0.9, True, True),
+    "controller.bl_max": (0.0, 0.9, False, True),
+    "controller.authority": (0.0, 100.0, True, True),
+    "controller.tau_bl": (1e-3, 100.0, True, True),
+    "controller.tau_stm": (1e-3, 100.0, True, True),
+    "controller.tau_act": (1e-3, 100.0, True, True),
+    "controller.n_cells": (1, 1000, True, True),
+    "controller.cell_width": (1e-3, 10.0, True, True),
+    "controller.learning_rate": (0.0, 1e3, True, True),
+    "controller.epsilon": (0.0, 100.0, True, True),
+    "controller.peak_height": (0.05, 5.0, True, True),
+    "controller.lift_reflex_height": (0.05, 5.5, True, True),
+    "controller.lift_reflex_range": (0.0, 100.0, True, True),
+    "controller.pp_lift_height": (0.05, 5.9, True, True),
+    "controller.pp_hold": (0.0, 10.0, True, True),
+    "controller.phase_pulse": (1e-4, 0.5, True, True),
+    "controller.range_noise": (0.0, 10.0, True, True),
+    "trial.scale": (0.2, 1.5, True, True),
+    "trial.d0_min": (0.0, 20.0, False, True),
+    "trial.d0_max": (0.0, 20.0, False, True),
+    "trial.timeout_cycles": (1, 1000, True, True),
+    "trial.debounce": (0.0, 1.0, True, True),
+    "trial.stall_cycles": (0.1, 1000.0, True, True),
+    "run.trials": (1, 10**7, True, True),
+    "run.seed": (0, 2**63 - 1, True, True),
+    "log.rate_hz": (0.1, 1e5, True, True),
+}
+_CHOICES: dict[str, tuple[str, ...]] = {
+    "controller.trace_source": ("stm", "synapse"),
+    "preset": ("default", "paper"),
+}

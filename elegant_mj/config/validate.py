@@ -1,0 +1,52 @@
+"""Validation: every field's range and choices, and the relations between fields."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from elegant_mj.config.io import to_dict
+from elegant_mj.config.schema import _CHOICES, _RANGES, Config
+from elegant_mj.errors import ConfigError
+
+
+def validate(cfg: Config) -> Config:
+    """Check every field's range and the relations between fields; raise ConfigError."""
+    flat = _flatten(to_dict(cfg))
+    for key, value in flat.items():
+        if key in _RANGES:
+            lo, hi, lo_inc, hi_inc = _RANGES[key]
+            if isinstance(value, float) and not math.isfinite(value):
+                raise ConfigError(f"{key} must be a finite number, got {value}")
+            ok_lo = value >= lo if lo_inc else value > lo
+            ok_hi = value <= hi if hi_inc else value < hi
+            if not (ok_lo and ok_hi):
+                lb = "[" if lo_inc else "("
+                rb = "]" if hi_inc else ")"
+                raise ConfigError(f"{key} = {value} is out of range {lb}{lo:g}, {hi:g}{rb}")
+        if key in _CHOICES and value not in _CHOICES[key]:
+            raise ConfigError(f"{key} = {value!r} is not one of {', '.join(_CHOICES[key])}")
+    c = cfg.controller
+    if c.bl_min > c.bl_max:
+        raise ConfigError(f"controller.bl_min ({c.bl_min}) exceeds controller.bl_max ({c.bl_max})")
+    if c.bl_max + c.softness >= 1.0:
+        raise ConfigError("controller.bl_max + controller.softness must stay below 1 (one period)")
+    if cfg.trial.d0_min > cfg.trial.d0_max:
+        raise ConfigError(f"trial.d0_min ({cfg.trial.d0_min}) exceeds trial.d0_max "
+                          f"({cfg.trial.d0_max})")
+    if c.lift_reflex_height < c.peak_height:
+        raise ConfigError("controller.lift_reflex_height must be at least controller.peak_height")
+    if c.pp_lift_height < c.lift_reflex_height:
+        raise ConfigError("controller.pp_lift_height must be at least "
+                          "controller.lift_reflex_height")
+    return cfg
+
+
+def _flatten(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        if isinstance(v, dict):
+            out.update(_flatten(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
+    return out
