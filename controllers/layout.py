@@ -24,13 +24,25 @@ P_CELL_WIDTH = 14
 P_N_CELLS = 15
 P_LEARNING_RATE = 16
 P_EPSILON = 17
-P_REFLEX_RANGE = 18
+P_LIFT_REFLEX_RANGE = 18
 P_STRIDE_M = 19
 P_RANGE_OFFSET_M = 20
 P_PHASE_PULSE = 21
 P_TRACE_SYNAPSE = 22
 P_LEARN = 23
 N_PARAMS = 24
+
+# StepperParams field -> index in P. Booleans pack as 1.0 / 0.0.
+PARAM_INDEX = {
+    "dt": P_DT, "period": P_PERIOD, "softness": P_SOFTNESS, "amp": P_AMP,
+    "amp_reflex": P_AMP_REFLEX, "amp_pp": P_AMP_PP, "pp_hold": P_PP_HOLD,
+    "tonic_bl": P_TONIC_BL, "bl_min": P_BL_MIN, "bl_max": P_BL_MAX, "authority": P_AUTHORITY,
+    "tau_bl": P_TAU_BL, "tau_stm": P_TAU_STM, "tau_act": P_TAU_ACT,
+    "cell_width": P_CELL_WIDTH, "n_cells": P_N_CELLS, "learning_rate": P_LEARNING_RATE,
+    "epsilon": P_EPSILON, "lift_reflex_range": P_LIFT_REFLEX_RANGE, "stride_m": P_STRIDE_M,
+    "range_offset_m": P_RANGE_OFFSET_M, "phase_pulse": P_PHASE_PULSE,
+    "trace_synapse": P_TRACE_SYNAPSE, "learn": P_LEARN,
+}
 
 # State vector S.
 S_PHI = 0

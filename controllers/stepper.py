@@ -7,7 +7,7 @@ policy rollout and a batch run compute the same numbers.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, fields
 from typing import Any
 
 import numpy as np
@@ -22,71 +22,62 @@ from .learning import learn
 
 @dataclass
 class StepperParams:
-    """Numbers the controller needs, in the controller's own units (s, fractions of P, S, m)."""
+    """Numbers the controller needs, in the controller's own units (s, fractions of P, S, m).
+
+    Every field is required: the defaults live in one place, `elegant_mj.config`
+    (`ControllerConfig`), and `elegant_mj.sim.params.stepper_params(cfg, calibration)` builds
+    this from a configuration. Fields named as in `ControllerConfig` mean the same thing there.
+    """
 
     dt: float
-    """Controller step, s: the physics step."""
+    """Controller step, s: the physics step (`model.timestep`)."""
     stride_m: float
-    """Nominal stride S, m: converts the rangefinder reading to strides."""
+    """Nominal stride S, m (measured by calibration): converts the range reading to strides."""
     amp: float
-    """Lift amplitude that gives the nominal peak foot height."""
+    """Lift amplitude that gives the nominal peak foot height (calibrated)."""
     amp_reflex: float
-    """Lift amplitude of a swing under the lift reflex."""
+    """Lift amplitude of a swing under the lift reflex (calibrated)."""
     amp_pp: float
-    """Lift of the paw-placement response."""
-    range_offset_m: float = 0.0
-    """Distance from the foot to the rangefinder site, m."""
-    period: float = 1.0
-    softness: float = 0.05
-    pp_hold: float = 0.15
-    tonic_bl: float = 0.25
-    bl_min: float = 0.05
-    bl_max: float = 0.55
-    authority: float = 0.5
-    tau_bl: float = 1.0 / 3.0
-    tau_stm: float = 1.0
-    tau_act: float = 1.0
-    cell_width: float = 0.1
-    n_cells: int = 40
-    learning_rate: float = 0.5
-    epsilon: float = 0.1
-    reflex_range: float = 1.0
-    phase_pulse: float = 0.02
-    trace_synapse: bool = False
-    learn: bool = True
-    range_noise: float = 0.0
-    """Standard deviation of the range noise, S."""
+    """Lift of the paw-placement response (calibrated)."""
+    range_offset_m: float
+    """Distance from the foot to the rangefinder site, m (measured on the model)."""
+    period: float
+    softness: float
+    pp_hold: float
+    tonic_bl: float
+    bl_min: float
+    bl_max: float
+    authority: float
+    tau_bl: float
+    tau_stm: float
+    tau_act: float
+    cell_width: float
+    n_cells: int
+    learning_rate: float
+    epsilon: float
+    lift_reflex_range: float
+    phase_pulse: float
+    trace_synapse: bool
+    """The literal eq. 4 trace source s_i = w_i x_STM (`controller.trace_source = "synapse"`)."""
+    learn: bool
+    """Apply eq. 7 on reflexes; False freezes the weights."""
+    range_noise: float
+    """Standard deviation of the range noise, S. Drawn per trial, not part of the vector."""
 
     def vector(self) -> np.ndarray:
+        """The packed parameter vector p of the compiled loop (indices in `layout`)."""
         p = np.zeros(L.N_PARAMS)
-        p[L.P_DT] = self.dt
-        p[L.P_PERIOD] = self.period
-        p[L.P_SOFTNESS] = self.softness
-        p[L.P_AMP] = self.amp
-        p[L.P_AMP_REFLEX] = self.amp_reflex
-        p[L.P_AMP_PP] = self.amp_pp
-        p[L.P_PP_HOLD] = self.pp_hold
-        p[L.P_TONIC_BL] = self.tonic_bl
-        p[L.P_BL_MIN] = self.bl_min
-        p[L.P_BL_MAX] = self.bl_max
-        p[L.P_AUTHORITY] = self.authority
-        p[L.P_TAU_BL] = self.tau_bl
-        p[L.P_TAU_STM] = self.tau_stm
-        p[L.P_TAU_ACT] = self.tau_act
-        p[L.P_CELL_WIDTH] = self.cell_width
-        p[L.P_N_CELLS] = self.n_cells
-        p[L.P_LEARNING_RATE] = self.learning_rate
-        p[L.P_EPSILON] = self.epsilon
-        p[L.P_REFLEX_RANGE] = self.reflex_range
-        p[L.P_STRIDE_M] = self.stride_m
-        p[L.P_RANGE_OFFSET_M] = self.range_offset_m
-        p[L.P_PHASE_PULSE] = self.phase_pulse
-        p[L.P_TRACE_SYNAPSE] = 1.0 if self.trace_synapse else 0.0
-        p[L.P_LEARN] = 1.0 if self.learn else 0.0
+        for name, i in L.PARAM_INDEX.items():
+            p[i] = float(getattr(self, name))
         return p
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
+
+
+_UNPACKED = {"range_noise"}
+if {f.name for f in fields(StepperParams)} - _UNPACKED != set(L.PARAM_INDEX):
+    raise ImportError("StepperParams and layout.PARAM_INDEX disagree")  # pragma: no cover
 
 
 @njit
@@ -142,7 +133,7 @@ def controller_step(p: np.ndarray, s: np.ndarray, stm: np.ndarray, act: np.ndarr
     onset = 1.0 - 0.5 * soft
     if phi_old < onset <= phi:
         # Burst onset: the lift reflex looks once, for the whole coming swing.
-        reflex_on = 0.0 <= d < p[L.P_REFLEX_RANGE]
+        reflex_on = 0.0 <= d < p[L.P_LIFT_REFLEX_RANGE]
         s[L.S_LIFT_REFLEX] = 1.0 if reflex_on else 0.0
         s[L.S_AMP] = p[L.P_AMP_REFLEX] if reflex_on else p[L.P_AMP]
         s[L.S_BURST_ON] = 1.0

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import subprocess
 import sys
@@ -14,6 +15,9 @@ from elegant_mj.controllers.bln import bl_update, bln_drive, stm_update, trace_u
 from elegant_mj.controllers.cpg import advance_phase, burst_shape, phase_pulse
 from elegant_mj.controllers.encoder import encode_cell, range_to_strides
 from elegant_mj.controllers.learning import learn
+
+from elegant_mj.config import Config, ControllerConfig, physics_key
+from elegant_mj.sim.params import NOT_FROM_CONTROLLER, stepper_params
 
 
 def test_burst_half_amplitude_points_and_plateau():
@@ -108,9 +112,10 @@ def test_learning_eq7_and_renormalisation():
 
 
 def _params(**kw):
-    base = dict(dt=0.01, stride_m=0.05, amp=0.7, amp_reflex=0.9, amp_pp=1.1)
-    base.update(kw)
-    return StepperParams(**base)
+    """The default controller (from Config) on a 0.01 s step, with round test amplitudes."""
+    p = stepper_params(Config(), amp=0.7, amp_reflex=0.9, amp_pp=1.1, stride_m=0.05,
+                       range_offset_m=0.0)
+    return dataclasses.replace(p, dt=0.01, **kw)
 
 
 def test_stepper_lift_reflex_at_burst_onset():
@@ -153,6 +158,53 @@ def test_stepper_reset_keeps_weights_clears_state():
     assert not st.stm.any() and not st.act_trace.any()
     assert st.bl == pytest.approx(0.25)
     assert np.allclose(st.w, 0.1)
+
+
+def test_stepper_params_have_no_defaults_of_their_own():
+    for f in dataclasses.fields(StepperParams):
+        assert f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING, f.name
+
+
+def test_vector_packs_every_field_at_its_index():
+    names = [f.name for f in dataclasses.fields(StepperParams) if f.name != "range_noise"]
+    p = StepperParams(**{n: 10.0 + k for k, n in enumerate(names)}, range_noise=0.0)
+    v = p.vector()
+    assert sorted(L.PARAM_INDEX.values()) == list(range(L.N_PARAMS))
+    for k, n in enumerate(names):
+        assert v[L.PARAM_INDEX[n]] == 10.0 + k, n
+
+
+def test_every_controller_setting_reaches_the_controller_or_the_calibration():
+    """One source: changing any ControllerConfig field changes the packed vector (or range
+    noise), or, for the calibration targets, the calibration key."""
+    base_cfg = Config()
+    base = stepper_params(base_cfg, 0.7, 0.9, 1.1, 0.05, 0.0)
+    for f in dataclasses.fields(ControllerConfig):
+        cfg = Config()
+        old = getattr(cfg.controller, f.name)
+        if isinstance(old, str):
+            new = "synapse" if old != "synapse" else "stm"
+        else:
+            new = old + 1 if isinstance(old, int) else old * 1.5 + 0.01
+        setattr(cfg.controller, f.name, new)
+        p = stepper_params(cfg, 0.7, 0.9, 1.1, 0.05, 0.0)
+        moved = (not np.array_equal(p.vector(), base.vector())
+                 or p.range_noise != base.range_noise)
+        recalibrated = physics_key(cfg) != physics_key(base_cfg)
+        assert moved or recalibrated, f.name
+    # The non-controller fields come from the model section and the calibration.
+    cfg = Config()
+    cfg.model.timestep = 0.001
+    p = stepper_params(cfg, 0.7, 0.9, 1.1, 0.05, 0.01, learn=False)
+    assert (p.dt, p.amp, p.amp_reflex, p.amp_pp, p.stride_m, p.range_offset_m, p.learn) == (
+        0.001, 0.7, 0.9, 1.1, 0.05, 0.01, False)
+    assert "dt" in NOT_FROM_CONTROLLER
+
+
+def test_default_controller_uses_the_config_defaults():
+    p = stepper_params(Config(), 0.7, 0.9, 1.1, 0.05, 0.0)
+    c = ControllerConfig()
+    assert (p.learning_rate, p.epsilon, p.n_cells) == (c.learning_rate, c.epsilon, c.n_cells)
 
 
 def test_controllers_do_not_import_mujoco():

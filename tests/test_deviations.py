@@ -3,13 +3,15 @@
 from __future__ import annotations
 
 import copy
+import dataclasses
 
 import numpy as np
 import pytest
-from elegant_mj.controllers import REFLEX_PP, ElegantStepper, StepperParams
+from elegant_mj.controllers import REFLEX_PP, ElegantStepper
 
-from elegant_mj.config import paper_preset
+from elegant_mj.config import Config, paper_preset
 from elegant_mj.sim.calibration import calibrate, params_for
+from elegant_mj.sim.params import stepper_params
 from elegant_mj.sim.runner import learn
 from elegant_mj.sim.trial import TrialRunner
 
@@ -26,9 +28,10 @@ def test_paper_tau_flex_never_lets_the_foot_down():
 
 
 def _params(**kw):
-    base = dict(dt=0.01, stride_m=0.05, amp=0.7, amp_reflex=0.9, amp_pp=1.1)
-    base.update(kw)
-    return StepperParams(**base)
+    """The default controller (from Config) on a 0.01 s step, with round test amplitudes."""
+    p = stepper_params(Config(), amp=0.7, amp_reflex=0.9, amp_pp=1.1, stride_m=0.05,
+                       range_offset_m=0.0)
+    return dataclasses.replace(p, dt=0.01, **kw)
 
 
 def test_equal_paper_bounds_freeze_bl():

@@ -17,9 +17,11 @@ from pathlib import Path
 import numpy as np
 
 from elegant_mj.config import Config, physics_key
+from elegant_mj.controllers import StepperParams
 from elegant_mj.errors import SimulationError
 from elegant_mj.sim import kernel as K
-from elegant_mj.sim.trial import TrialRunner, stepper_params
+from elegant_mj.sim.params import stepper_params
+from elegant_mj.sim.trial import TrialRunner
 
 CALIBRATION_CYCLES = 12
 SETTLE_CYCLES = 3
@@ -144,6 +146,7 @@ def calibrate(cfg: Config, use_cache: bool = True) -> Calibration:
     return cal
 
 
-def params_for(cfg: Config, cal: Calibration):
+def params_for(cfg: Config, cal: Calibration) -> StepperParams:
+    """The controller's parameters: `cfg`'s, with the calibrated amplitudes and stride."""
     return stepper_params(cfg, cal.amp, cal.amp_reflex, cal.amp_pp, cal.stride_m,
                           cal.range_offset_m)

@@ -46,19 +46,6 @@ class TrialResult:
         }
 
 
-def stepper_params(cfg: Config, amp: float, amp_reflex: float, amp_pp: float, stride_m: float,
-                   range_offset_m: float) -> StepperParams:
-    c = cfg.controller
-    return StepperParams(
-        dt=cfg.model.timestep, stride_m=stride_m, amp=amp, amp_reflex=amp_reflex, amp_pp=amp_pp,
-        range_offset_m=range_offset_m, period=c.period, softness=c.softness, pp_hold=c.pp_hold,
-        tonic_bl=c.tonic_bl, bl_min=c.bl_min, bl_max=c.bl_max, authority=c.authority,
-        tau_bl=c.tau_bl, tau_stm=c.tau_stm, tau_act=c.tau_act, cell_width=c.cell_width,
-        n_cells=c.n_cells, learning_rate=c.learning_rate, epsilon=c.epsilon,
-        reflex_range=c.lift_reflex_range, phase_pulse=c.phase_pulse,
-        trace_synapse=c.trace_source == "synapse", range_noise=c.range_noise)
-
-
 def d0_for_trial(cfg: Config, seed: int, trial_index: int) -> float:
     """Start distance of trial `trial_index` (0-based), S. Depends only on (seed, index), so a
     resumed run and a dm_control rollout draw the same starts."""
