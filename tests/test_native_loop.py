@@ -2,8 +2,13 @@
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+
 import mujoco
 import numpy as np
+from elegant_mj.controllers._jit import cache_dir, hash_sources, sources_hash
 from elegant_mj.controllers.stepper import controller_step
 
 from elegant_mj.sim import sensing as S
@@ -54,3 +59,41 @@ def test_walking_on_after_the_end_keeps_the_trial_record(cfg, params):
     assert longer.frames is not None and plain.frames is not None
     assert len(longer.frames) == len(plain.frames) + 150
     assert np.array_equal(longer.frames[: len(plain.frames)], plain.frames)
+
+
+_PROBE = """
+from elegant_mj.config import Config
+from elegant_mj.sim import kernel as K
+from elegant_mj.sim.calibration import calibrate, params_for
+from elegant_mj.sim.trial import TrialRunner
+cfg = Config()
+TrialRunner(cfg, params_for(cfg, calibrate(cfg))).run(6.5, max_steps=5)
+print(sum(K.run_trial.stats.cache_hits.values()), sum(K.run_trial.stats.cache_misses.values()))
+"""
+
+
+def test_a_fresh_process_loads_the_compiled_loop_from_the_cache(cfg, params):
+    """The loop takes MuJoCo's address as an argument, so numba can cache it: a new process
+    (a pool or Dask worker) loads it from disk instead of compiling it for seconds."""
+    TrialRunner(cfg, params).run(6.5, max_steps=5)  # compiled (and saved) here if not cached
+    r = subprocess.run([sys.executable, "-c", _PROBE], capture_output=True, text=True,
+                       timeout=300, env=dict(os.environ))
+    assert r.returncode == 0, r.stderr
+    hits, misses = map(int, r.stdout.split())
+    assert (hits, misses) == (1, 0), r.stderr
+
+
+def test_the_cache_directory_changes_with_any_jitted_source(tmp_path):
+    """A compiled function inlines jitted functions and constants of other files, which
+    numba's own per-file check misses: the cache is keyed by all of those files."""
+    a, b = tmp_path / "controllers", tmp_path / "sim"
+    a.mkdir()
+    b.mkdir()
+    (a / "stepper.py").write_text("x = 1\n")
+    (b / "kernel.py").write_text("y = 2\n")
+    before = hash_sources([a, b])
+    (a / "stepper.py").write_text("x = 3\n")  # a callee changes, the caller's file does not
+    assert hash_sources([a, b]) != before
+    (a / "stepper.py").write_text("x = 1\n")
+    assert hash_sources([a, b]) == before
+    assert cache_dir().name.endswith(sources_hash())

@@ -24,6 +24,7 @@ import numpy as np
 
 from elegant_mj.config import Config
 from elegant_mj.sim.calibration import calibrate, params_for
+from elegant_mj.sim.native import MJ_STEP
 from elegant_mj.sim.trial import TrialRunner, d0_for_trial
 
 
@@ -57,7 +58,7 @@ def _bare_replay(runner: TrialRunner, recorded: list[tuple[float, np.ndarray]]) 
     for d0, controls in recorded:
         ph.reset_trial(d0)
         t = time.perf_counter()
-        steps += K.replay_controls(m._address, d._address, d.ctrl, controls)
+        steps += K.replay_controls(MJ_STEP, m._address, d._address, d.ctrl, controls)
         elapsed += time.perf_counter() - t
     return steps / elapsed
 

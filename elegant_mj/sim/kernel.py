@@ -13,12 +13,12 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
 from elegant_mj.controllers import layout as L
+from elegant_mj.controllers._jit import njit
 from elegant_mj.controllers.stepper import controller_step
 from elegant_mj.sim import sensing as S
-from elegant_mj.sim.native import mj_step
+from elegant_mj.sim.native import call_model_data
 
 # Fields of one logged frame (every `log_every` physics steps).
 F_TIME = 0
@@ -57,7 +57,7 @@ C_BELT_X = 2
 N_CYCLE_FIELDS = 3
 
 
-@njit(cache=True, nogil=True)
+@njit
 def write_frame(f: np.ndarray, sd: np.ndarray, act: np.ndarray, qpos: np.ndarray,
                 idx: np.ndarray, ts: np.ndarray, knee_adr: int, lift: float) -> None:
     """One logged frame's physics and monitor fields, after a physics step and `monitor_step`.
@@ -79,7 +79,7 @@ def write_frame(f: np.ndarray, sd: np.ndarray, act: np.ndarray, qpos: np.ndarray
     f[F_REFLEX] = ts[S.TS_REFLEX]
 
 
-@njit(cache=True, nogil=True)
+@njit
 def write_controller_fields(f: np.ndarray, s: np.ndarray) -> None:
     """The controller's fields of a frame, from its state vector (`ElegantStepper.s`)."""
     f[F_PHASE] = s[L.S_PHASE]
@@ -90,15 +90,15 @@ def write_controller_fields(f: np.ndarray, s: np.ndarray) -> None:
     f[F_PP] = s[L.S_PP_ACTIVE]
 
 
-@njit(cache=False, nogil=True)
-def run_trial(m_ptr: int, d_ptr: int, sd: np.ndarray, ctrl: np.ndarray, act_dot: np.ndarray,
-              qpos: np.ndarray, qvel: np.ndarray, act: np.ndarray, idx: np.ndarray,
-              tp: np.ndarray, ts: np.ndarray, p: np.ndarray, s: np.ndarray, stm: np.ndarray,
-              trace_act: np.ndarray, w: np.ndarray, noise: np.ndarray, footfalls: np.ndarray,
-              reflexes: np.ndarray, cycles: np.ndarray, frames: np.ndarray, log_every: int,
-              max_steps: int, muscle: int, belt: int, knee_adr: int,
-              extra_steps: int) -> tuple[int, int, int, int, int, int]:
-    """Run one trial from the current MuJoCo state.
+@njit
+def run_trial(step_fn: int, m_ptr: int, d_ptr: int, sd: np.ndarray, ctrl: np.ndarray,
+              act_dot: np.ndarray, qpos: np.ndarray, qvel: np.ndarray, act: np.ndarray,
+              idx: np.ndarray, tp: np.ndarray, ts: np.ndarray, p: np.ndarray, s: np.ndarray,
+              stm: np.ndarray, trace_act: np.ndarray, w: np.ndarray, noise: np.ndarray,
+              footfalls: np.ndarray, reflexes: np.ndarray, cycles: np.ndarray,
+              frames: np.ndarray, log_every: int, max_steps: int, muscle: int, belt: int,
+              knee_adr: int, extra_steps: int) -> tuple[int, int, int, int, int, int]:
+    """Run one trial from the current MuJoCo state; `step_fn` is `native.MJ_STEP`.
 
     Returns (steps, cycles, frames, footfalls, reflexes, steps_at_end): counts written, and the
     step at which the trial ended. With `extra_steps` > 0 the leg walks on that many steps after
@@ -130,7 +130,7 @@ def run_trial(m_ptr: int, d_ptr: int, sd: np.ndarray, ctrl: np.ndarray, act_dot:
             n_cycles += 1
         ctrl[muscle] = lift
         ctrl[belt] = S.belt_command(down, tp)
-        mj_step(m_ptr, d_ptr)
+        call_model_data(step_fn, m_ptr, d_ptr)
         k += 1
         if not (math.isfinite(qpos[0]) and math.isfinite(qvel[0]) and math.isfinite(qpos[2])):
             ts[S.TS_OUTCOME] = -1.0
@@ -162,8 +162,9 @@ def run_trial(m_ptr: int, d_ptr: int, sd: np.ndarray, ctrl: np.ndarray, act_dot:
     return k, n_cycles, n_frames, n_ff_end, n_rf_end, end
 
 
-@njit(cache=False, nogil=True)
-def replay_controls(m_ptr: int, d_ptr: int, ctrl: np.ndarray, controls: np.ndarray) -> int:
+@njit
+def replay_controls(step_fn: int, m_ptr: int, d_ptr: int, ctrl: np.ndarray,
+                    controls: np.ndarray) -> int:
     """Bare physics: step MuJoCo through a recorded control sequence, nothing else.
 
     The benchmark's reference: the same compiled harness and trajectory as the closed loop,
@@ -173,5 +174,5 @@ def replay_controls(m_ptr: int, d_ptr: int, ctrl: np.ndarray, controls: np.ndarr
     for k in range(n):
         for j in range(controls.shape[1]):
             ctrl[j] = controls[k, j]
-        mj_step(m_ptr, d_ptr)
+        call_model_data(step_fn, m_ptr, d_ptr)
     return n

@@ -4,6 +4,11 @@ The loop calls `mj_step` of the very library the `mujoco` bindings load (same fi
 process-wide state) on the bindings' own `MjModel`/`MjData`, through their addresses. This
 removes the Python interpreter from the per-step path without changing the physics: a test
 checks that it reproduces `mujoco.mj_step` bit for bit.
+
+The function's address is an *argument* of the compiled loop (`MJ_STEP`), called through
+`call_model_data`, and never a constant of the compiled code: with ASLR the library loads at
+another address in every process, so a baked-in address would make the loop uncacheable
+(numba refuses to cache ctypes function pointers) and cost each worker a fresh compile.
 """
 
 from __future__ import annotations
@@ -13,6 +18,9 @@ import glob
 import os
 
 import mujoco
+from llvmlite import ir
+from numba import types
+from numba.extending import intrinsic
 
 
 def _load() -> ctypes.CDLL:
@@ -25,9 +33,37 @@ def _load() -> ctypes.CDLL:
 
 
 _lib = _load()
-mj_step = _lib.mj_step
-mj_step.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
-mj_step.restype = None
-mj_forward = _lib.mj_forward
-mj_forward.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
-mj_forward.restype = None
+
+
+def _address(name: str) -> int:
+    fn = getattr(_lib, name)
+    addr = ctypes.cast(fn, ctypes.c_void_p).value
+    assert addr, name
+    return int(addr)
+
+
+MJ_STEP = _address("mj_step")
+"""Address of `void mj_step(const mjModel*, mjData*)` in this process."""
+
+
+@intrinsic
+def call_model_data(typingctx, fn, m, d):  # type: ignore[no-untyped-def]
+    """`fn(m, d)` for a C function `void fn(const mjModel*, mjData*)` given by its address.
+
+    All three are integers (addresses). The call is opaque to the optimiser, which must
+    therefore assume it writes any memory the loop can see (MjData's arrays), exactly as for
+    a ctypes call.
+    """
+    if not all(isinstance(t, types.Integer) for t in (fn, m, d)):
+        return None
+    sig = types.void(fn, m, d)
+
+    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+        vp = ir.IntType(8).as_pointer()
+        fnty = ir.FunctionType(ir.VoidType(), [vp, vp])
+        f_addr, m_addr, d_addr = args
+        f = builder.inttoptr(f_addr, fnty.as_pointer())
+        builder.call(f, [builder.inttoptr(m_addr, vp), builder.inttoptr(d_addr, vp)])
+        return context.get_dummy_value()
+
+    return sig, codegen

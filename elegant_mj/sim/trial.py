@@ -13,6 +13,7 @@ from elegant_mj.errors import SimulationError
 from elegant_mj.sim import kernel as K
 from elegant_mj.sim import sensing as S
 from elegant_mj.sim.model import Obstacle
+from elegant_mj.sim.native import MJ_STEP
 from elegant_mj.sim.physics import LegPhysics
 
 
@@ -89,7 +90,7 @@ class TrialRunner:
         d = ph.data.ptr
         m = ph.model.ptr
         _steps, n_cycles, n_frames, n_ff, n_rf, end = K.run_trial(
-            m._address, d._address, d.sensordata, d.ctrl, d.act_dot, d.qpos, d.qvel, d.act,
+            MJ_STEP, m._address, d._address, d.sensordata, d.ctrl, d.act_dot, d.qpos, d.qvel, d.act,
             ph.idx, ph.tp, self._ts, st.p, st.s, st.stm, st.act_trace, st.w, st.noise,
             self._footfalls, self._reflexes, self._cycles, self._frames, self.log_every,
             self.max_steps if max_steps is None else max_steps, ph.muscle_id, ph.belt_id,
