@@ -30,7 +30,18 @@ P_RANGE_OFFSET_M = 20
 P_PHASE_PULSE = 21
 P_TRACE_SYNAPSE = 22
 P_LEARN = 23
-N_PARAMS = 24
+P_GATE = 24
+P_GATE_GAIN = 25
+P_ELIG_NONE = 26
+P_RANGE_BIAS = 27
+N_PARAMS = 28
+
+# Gate codes of eq. 2 (P_GATE), MODEL.md §7.
+GATE_STANCE = 0
+GATE_PHASE = 1
+GATE_CONTINUOUS = 2
+GATE_SWING = 3
+GATE_NAMES = ("stance", "phase", "continuous", "swing")
 
 # StepperParams field -> index in P. Booleans pack as 1.0 / 0.0.
 PARAM_INDEX = {
@@ -41,7 +52,8 @@ PARAM_INDEX = {
     "cell_width": P_CELL_WIDTH, "n_cells": P_N_CELLS, "learning_rate": P_LEARNING_RATE,
     "epsilon": P_EPSILON, "lift_reflex_range": P_LIFT_REFLEX_RANGE, "stride_m": P_STRIDE_M,
     "range_offset_m": P_RANGE_OFFSET_M, "phase_pulse": P_PHASE_PULSE,
-    "trace_synapse": P_TRACE_SYNAPSE, "learn": P_LEARN,
+    "trace_synapse": P_TRACE_SYNAPSE, "learn": P_LEARN, "gate": P_GATE,
+    "gate_gain": P_GATE_GAIN, "eligibility_none": P_ELIG_NONE, "range_bias": P_RANGE_BIAS,
 }
 
 # State vector S.

@@ -63,6 +63,17 @@ class StepperParams:
     """Apply eq. 7 on reflexes; False freezes the weights."""
     range_noise: float
     """Standard deviation of the range noise, S. Drawn per trial, not part of the vector."""
+    range_dropout: float
+    """Probability that a reading says "nothing in sight". Drawn per trial, not packed."""
+    range_bias: float
+    """Relative range bias b: d' = (1 + b) d + noise."""
+    gate: int
+    """Gate of eq. 2, a `layout.GATE_*` code (`controller.gate`)."""
+    gate_gain: float
+    """g while the "phase" or "swing" gate is open: scaled to the stance gate's drive
+    (`elegant_mj.sim.gating`), or 1."""
+    eligibility_none: bool
+    """x_act = x_STM at the reflex instead of the trace of eq. 4 (`controller.eligibility`)."""
 
     def vector(self) -> np.ndarray:
         """The packed parameter vector p of the compiled loop (indices in `layout`)."""
@@ -75,7 +86,7 @@ class StepperParams:
         return asdict(self)
 
 
-_UNPACKED = {"range_noise"}
+_UNPACKED = {"range_noise", "range_dropout"}
 if {f.name for f in fields(StepperParams)} - _UNPACKED != set(L.PARAM_INDEX):
     raise ImportError("StepperParams and layout.PARAM_INDEX disagree")  # pragma: no cover
 
@@ -94,6 +105,20 @@ def controller_reset(p: np.ndarray, s: np.ndarray, stm: np.ndarray, act: np.ndar
 
 
 @njit
+def stm_gate(p: np.ndarray, phi: float, foot_down: float) -> float:
+    """g(t) of eq. 2 for this step (MODEL.md §7): stance (default), the Phase pulse,
+    continuous, or swing; the pulse and swing gates are open at `P_GATE_GAIN`."""
+    mode = int(p[L.P_GATE])
+    if mode == L.GATE_STANCE:
+        return 1.0 if foot_down > 0.5 else 0.0
+    if mode == L.GATE_PHASE:
+        return p[L.P_GATE_GAIN] if phi < p[L.P_PHASE_PULSE] else 0.0
+    if mode == L.GATE_CONTINUOUS:
+        return 1.0
+    return p[L.P_GATE_GAIN] if foot_down <= 0.5 else 0.0
+
+
+@njit
 def controller_step(p: np.ndarray, s: np.ndarray, stm: np.ndarray, act: np.ndarray,
                     w: np.ndarray, range_m: float, foot_down: float, reflex: int,
                     noise: float) -> float:
@@ -108,16 +133,19 @@ def controller_step(p: np.ndarray, s: np.ndarray, stm: np.ndarray, act: np.ndarr
     if reflex != 0:
         if p[L.P_LEARN] > 0.0:
             delta = 1.0 if reflex == L.REFLEX_PP else -1.0
-            learn(w, act, delta, p[L.P_LEARNING_RATE], p[L.P_EPSILON])
+            # No eligibility trace: credit goes to the cells in STM at the reflex itself.
+            elig = stm if p[L.P_ELIG_NONE] > 0.0 else act
+            learn(w, elig, delta, p[L.P_LEARNING_RATE], p[L.P_EPSILON])
         if reflex == L.REFLEX_PP:
             s[L.S_PP_ACTIVE] = 1.0
             s[L.S_PP_UNTIL] = t + p[L.P_PP_HOLD]
 
-    d = range_to_strides(range_m, p[L.P_RANGE_OFFSET_M], p[L.P_STRIDE_M], noise)
+    d = range_to_strides(range_m, p[L.P_RANGE_OFFSET_M], p[L.P_STRIDE_M], noise,
+                         p[L.P_RANGE_BIAS])
     cell = encode_cell(d, p[L.P_CELL_WIDTH], int(p[L.P_N_CELLS]))
     s[L.S_CELL] = cell
 
-    stm_update(stm, cell, 1.0 if foot_down > 0.5 else 0.0, dt, p[L.P_TAU_STM])
+    stm_update(stm, cell, stm_gate(p, s[L.S_PHI], foot_down), dt, p[L.P_TAU_STM])
     trace_update(act, stm, w, dt, p[L.P_TAU_ACT], p[L.P_TRACE_SYNAPSE] > 0.0)
     dbl = bln_drive(w, stm)
     s[L.S_DBL] = dbl
@@ -158,6 +186,26 @@ def controller_step(p: np.ndarray, s: np.ndarray, stm: np.ndarray, act: np.ndarr
     return lift
 
 
+def trial_noise(out: np.ndarray, seed: int, trial: int, sigma: float, dropout: float) -> None:
+    """Fill `out` with one trial's per-reading vision faults, drawn from (seed, trial) only.
+
+    out[k] is the additive range error of reading k, S (sigma xi, xi ~ N(0, 1)), or NaN where
+    the reading drops out ("nothing in sight", probability `dropout`). The Gaussian draws come
+    first, so adding dropout leaves the noise of the readings that remain unchanged. Without
+    faults `out` is left as it is (zeros).
+    """
+    if sigma <= 0.0 and dropout <= 0.0:
+        return
+    rng = np.random.default_rng(np.random.SeedSequence([seed, 0x5EED, trial]))
+    n = out.shape[0]
+    if sigma > 0.0:
+        out[:] = rng.normal(0.0, sigma, n)
+    else:
+        out[:] = 0.0
+    if dropout > 0.0:
+        out[rng.random(n) < dropout] = np.nan
+
+
 class ElegantStepper:
     """The elegant-stepping controller as a policy: `reset()`, then `act(observation) -> Lift`.
 
@@ -193,10 +241,8 @@ class ElegantStepper:
     def reset(self) -> None:
         """Start a trial. Draws this trial's range noise, clears STM, traces and the CPG."""
         controller_reset(self.p, self.s, self.stm, self.act_trace)
-        if self.params.range_noise > 0.0:
-            rng = np.random.default_rng(
-                np.random.SeedSequence([self.seed, 0x5EED, self.trials_started]))
-            self.noise[:] = rng.normal(0.0, self.params.range_noise, self.max_steps)
+        trial_noise(self.noise, self.seed, self.trials_started, self.params.range_noise,
+                    self.params.range_dropout)
         self.trials_started += 1
         self._k = 0
 

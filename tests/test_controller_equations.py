@@ -17,6 +17,7 @@ from elegant_mj.controllers.encoder import encode_cell, range_to_strides
 from elegant_mj.controllers.learning import learn
 
 from elegant_mj.config import Config, ControllerConfig, physics_key
+from elegant_mj.config.schema import _CHOICES
 from elegant_mj.sim.params import NOT_FROM_CONTROLLER, stepper_params
 
 
@@ -166,8 +167,10 @@ def test_stepper_params_have_no_defaults_of_their_own():
 
 
 def test_vector_packs_every_field_at_its_index():
-    names = [f.name for f in dataclasses.fields(StepperParams) if f.name != "range_noise"]
-    p = StepperParams(**{n: 10.0 + k for k, n in enumerate(names)}, range_noise=0.0)
+    unpacked = ("range_noise", "range_dropout")
+    names = [f.name for f in dataclasses.fields(StepperParams) if f.name not in unpacked]
+    p = StepperParams(**{n: 10.0 + k for k, n in enumerate(names)},
+                      **{n: 0.0 for n in unpacked})
     v = p.vector()
     assert sorted(L.PARAM_INDEX.values()) == list(range(L.N_PARAMS))
     for k, n in enumerate(names):
@@ -182,14 +185,17 @@ def test_every_controller_setting_reaches_the_controller_or_the_calibration():
     for f in dataclasses.fields(ControllerConfig):
         cfg = Config()
         old = getattr(cfg.controller, f.name)
+        if f.name == "gate_scaled":
+            continue  # acts through the measured gate gain: tests/test_study_conditions.py
         if isinstance(old, str):
-            new = "synapse" if old != "synapse" else "stm"
+            new = next(v for v in _CHOICES[f"controller.{f.name}"] if v != old)
         else:
             new = old + 1 if isinstance(old, int) else old * 1.5 + 0.01
         setattr(cfg.controller, f.name, new)
         p = stepper_params(cfg, 0.7, 0.9, 1.1, 0.05, 0.0)
         moved = (not np.array_equal(p.vector(), base.vector())
-                 or p.range_noise != base.range_noise)
+                 or p.range_noise != base.range_noise
+                 or p.range_dropout != base.range_dropout)
         recalibrated = physics_key(cfg) != physics_key(base_cfg)
         assert moved or recalibrated, f.name
     # The non-controller fields come from the model section and the calibration.

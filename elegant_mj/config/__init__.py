@@ -22,6 +22,7 @@ from elegant_mj.config.presets import PRESETS, paper_preset
 from elegant_mj.config.schema import (
     Config,
     ControllerConfig,
+    CourseConfig,
     LogConfig,
     ModelConfig,
     RunConfig,
@@ -34,6 +35,7 @@ __all__ = [
     "PRESETS",
     "Config",
     "ControllerConfig",
+    "CourseConfig",
     "LogConfig",
     "ModelConfig",
     "RunConfig",

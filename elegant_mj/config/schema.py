@@ -83,7 +83,25 @@ class ControllerConfig:
     phase_pulse: float = 0.02
     """Width of the CPG's Phase pulse at cycle start, fraction of P."""
     range_noise: float = 0.0
-    """Standard deviation of Gaussian noise added to the range reading, S (seeded)."""
+    """Vision fault: SD sigma of Gaussian noise added to every range reading, S. Per reading
+    d' = (1 + range_bias) d + sigma xi, xi ~ N(0, 1), drawn from (run.seed, trial) (MODEL.md §7)."""
+    range_dropout: float = 0.0
+    """Vision fault: probability p that a reading says "nothing in sight", per reading, drawn
+    from (run.seed, trial) like the noise."""
+    range_bias: float = 0.0
+    """Vision fault: relative distance bias b, d' = (1 + b) d (e.g. -0.1: obstacles look 10 %
+    nearer)."""
+    gate: str = "stance"
+    """Gate g(t) of eq. 2 (MODEL.md §7): "stance" (g = 1 while the foot is down; the paper's
+    convention), "phase" (the CPG's Phase pulse at the start of each cycle), "continuous"
+    (g = 1 always: STM follows the current range) or "swing" (the foot in the air)."""
+    gate_scaled: bool = True
+    """Scale the "phase" and "swing" gates so that their integral over a nominal cycle equals
+    the stance gate's (measured on the obstacle-free belt), so that a gate ablation tests the
+    timing of the gate and not the drive. No effect on "stance" and "continuous"."""
+    eligibility: str = "trace"
+    """Eligibility of eq. 7: "trace" (x_act of eq. 4) or "none" (x_act = x_STM at the instant
+    of the reflex, the limit tau_act -> 0)."""
 
 
 @dataclass
@@ -102,6 +120,34 @@ class TrialConfig:
     """A contact must be absent this long, s, before a new contact episode (and reflex) starts."""
     stall_cycles: float = 3.0
     """Continuous obstacle contact this long, in cycles, ends the trial as "failed"."""
+
+
+@dataclass
+class CourseConfig:
+    """Cluttered terrain (MODEL.md §7): a course of several obstacles, new every trial.
+
+    With `enabled`, trial.scale is not used: each trial draws the number of obstacles, their
+    heights and the gaps between them from (run.seed, trial). The first near face starts
+    trial.d0_min-d0_max S ahead, as for one obstacle; the trial ends at the first touchdown past
+    the last obstacle's far face."""
+
+    enabled: bool = False
+    """Run courses instead of the single obstacle of trial.scale."""
+    min_obstacles: int = 5
+    """Fewest obstacles in a course."""
+    max_obstacles: int = 10
+    """Most obstacles in a course (the model holds this many boxes; unused ones are parked)."""
+    height_min: float = 0.4
+    """Lowest obstacle, u (scale = height / 1.0 u; the box is 0.2 scale u wide)."""
+    height_max: float = 1.4
+    """Highest obstacle, u."""
+    gap_min: float = 2.0
+    """Shortest gap from one obstacle's far face to the next one's near face, S."""
+    gap_max: float = 8.0
+    """Longest gap, S."""
+    timeout_per_stride: float = 1.5
+    """Extra cycles before a timeout per stride S of course length (first near face to last far
+    face), on top of trial.timeout_cycles: the leg covers about 1 S per cycle."""
 
 
 @dataclass
@@ -129,6 +175,7 @@ class Config:
     model: ModelConfig = field(default_factory=ModelConfig)
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     trial: TrialConfig = field(default_factory=TrialConfig)
+    course: CourseConfig = field(default_factory=CourseConfig)
     run: RunConfig = field(default_factory=RunConfig)
     log: LogConfig = field(default_factory=LogConfig)
     preset: str = "default"
@@ -165,17 +212,28 @@ _RANGES: dict[str, tuple[float, float, bool, bool]] = {
     "controller.pp_hold": (0.0, 10.0, True, True),
     "controller.phase_pulse": (1e-4, 0.5, True, True),
     "controller.range_noise": (0.0, 10.0, True, True),
+    "controller.range_dropout": (0.0, 1.0, True, True),
+    "controller.range_bias": (-0.9, 10.0, True, True),
     "trial.scale": (0.2, 1.5, True, True),
     "trial.d0_min": (0.0, 20.0, False, True),
     "trial.d0_max": (0.0, 20.0, False, True),
     "trial.timeout_cycles": (1, 1000, True, True),
     "trial.debounce": (0.0, 1.0, True, True),
     "trial.stall_cycles": (0.1, 1000.0, True, True),
+    "course.min_obstacles": (1, 64, True, True),
+    "course.max_obstacles": (1, 64, True, True),
+    "course.height_min": (0.2, 1.5, True, True),
+    "course.height_max": (0.2, 1.5, True, True),
+    "course.gap_min": (0.0, 100.0, True, True),
+    "course.gap_max": (0.0, 100.0, True, True),
+    "course.timeout_per_stride": (0.0, 100.0, True, True),
     "run.trials": (1, 10**7, True, True),
     "run.seed": (0, 2**63 - 1, True, True),
     "log.rate_hz": (0.1, 1e5, True, True),
 }
 _CHOICES: dict[str, tuple[str, ...]] = {
     "controller.trace_source": ("stm", "synapse"),
+    "controller.gate": ("stance", "phase", "continuous", "swing"),
+    "controller.eligibility": ("trace", "none"),
     "preset": ("default", "paper"),
 }

@@ -39,6 +39,15 @@ def validate(cfg: Config) -> Config:
     if c.pp_lift_height < c.lift_reflex_height:
         raise ConfigError("controller.pp_lift_height must be at least "
                           "controller.lift_reflex_height")
+    co = cfg.course
+    if co.min_obstacles > co.max_obstacles:
+        raise ConfigError(f"course.min_obstacles ({co.min_obstacles}) exceeds "
+                          f"course.max_obstacles ({co.max_obstacles})")
+    if co.height_min > co.height_max:
+        raise ConfigError(f"course.height_min ({co.height_min}) exceeds course.height_max "
+                          f"({co.height_max})")
+    if co.gap_min > co.gap_max:
+        raise ConfigError(f"course.gap_min ({co.gap_min}) exceeds course.gap_max ({co.gap_max})")
     return cfg
 
 

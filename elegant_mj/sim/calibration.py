@@ -147,6 +147,9 @@ def calibrate(cfg: Config, use_cache: bool = True) -> Calibration:
 
 
 def params_for(cfg: Config, cal: Calibration) -> StepperParams:
-    """The controller's parameters: `cfg`'s, with the calibrated amplitudes and stride."""
+    """The controller's parameters: `cfg`'s, with the calibrated amplitudes and stride, and the
+    gate gain that gives a "phase" or "swing" gate the stance gate's drive."""
+    from elegant_mj.sim.gating import gate_gain
+
     return stepper_params(cfg, cal.amp, cal.amp_reflex, cal.amp_pp, cal.stride_m,
-                          cal.range_offset_m)
+                          cal.range_offset_m, gate_gain=gate_gain(cfg, cal.amp))
