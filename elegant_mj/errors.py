@@ -17,3 +17,15 @@ class WeightsError(ElegantError):
 
 class SimulationError(ElegantError):
     """The physics diverged or MuJoCo reported an invalid state."""
+
+
+class RunFileError(ElegantError):
+    """A file of a run directory (trials.jsonl, checkpoint.npz, ...) is unreadable or corrupt."""
+
+
+class ResumeError(ElegantError):
+    """`--resume` was asked to continue a run with settings that would change it."""
+
+
+class OutputPathError(ElegantError):
+    """An output path cannot be written (a file where a directory is needed, read-only, ...)."""

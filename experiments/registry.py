@@ -16,6 +16,11 @@ def run_experiment(name: str, cfg: Config, out: Path, seeds: int = 10, workers: 
         raise ConfigError(f"--seeds must be at least 1, got {seeds}")
     if mcap:
         cfg.log.mcap = True
+    if resume:
+        from elegant_mj.sim.run_files import check_same_run, saved_trials
+
+        # Extending run.trials continues every run; fewer would drop finished trials.
+        check_same_run(cfg, out, done=saved_trials(out), what="experiment")
     if name == "quick-learning":
         from elegant_mj.experiments import quick_learning
 

@@ -26,7 +26,8 @@ import numpy as np
 from elegant_mj.experiments import report as R
 
 from elegant_mj.config import Config, save_toml
-from elegant_mj.errors import ConfigError
+from elegant_mj.errors import ConfigError, ResumeError
+from elegant_mj.files import write_text_atomic
 
 QUICK: dict[str, dict[str, Any]] = {
     "quick_learning": {"seeds": 4, "trials": 120},
@@ -90,6 +91,38 @@ def resolve_sizes(full: bool, sizes: dict[str, dict[str, Any]] | None = None) ->
     return out
 
 
+SIZES_FILE = "sizes.json"
+"""The sizes a reproduction was started with, so that `--resume` can refuse other ones."""
+
+
+def check_resume(cfg: Config, out: Path, sizes: dict[str, Any]) -> None:
+    """Refuse to resume `out` with another base configuration or other sizes (`--full` on a
+    `--quick` run, other $ELEGANT_MJ_REPRODUCE_SIZES): its finished runs would be mixed with
+    runs of another reproduction. The base `run.trials` is not compared: every experiment
+    sets its own from the sizes."""
+    from elegant_mj.sim.run_files import check_same_run
+
+    check_same_run(cfg, out, done=None, what="reproduction")
+    p = out / SIZES_FILE
+    saved: Any = None
+    try:
+        if p.is_file():
+            saved = json.loads(p.read_text(encoding="utf-8"))
+        elif (out / "results.json").is_file():  # a reproduction from before sizes.json
+            saved = json.loads((out / "results.json").read_text(encoding="utf-8")).get("sizes")
+    except (OSError, ValueError, AttributeError) as exc:
+        raise ResumeError(f"cannot resume {out}: {p.name} is unreadable ({exc})") from None
+    if saved is None or saved == sizes:
+        return
+    if not isinstance(saved, dict):
+        raise ResumeError(f"cannot resume {out}: {p.name} does not hold sizes")
+    diffs = [f"{exp}.{k} (saved {saved.get(exp, {}).get(k)!r}, given {v!r})"
+             for exp, values in sizes.items() for k, v in values.items()
+             if not isinstance(saved.get(exp), dict) or saved[exp].get(k) != v]
+    raise ResumeError(f"cannot resume {out}: sizes {', '.join(diffs) or 'differ'} differ from "
+                      f"its {p.name} (--quick/--full or ${SIZES_ENV}); nothing was written")
+
+
 def _with(cfg: Config, trials: int, scale: float | None = None) -> Config:
     c = copy.deepcopy(cfg)
     c.run.trials = int(trials)
@@ -112,8 +145,11 @@ def reproduce(cfg: Config, out: Path, full: bool = False, workers: int | None = 
 
     t0 = time.perf_counter()
     sz = resolve_sizes(full, sizes)
+    if resume:
+        check_resume(cfg, out, sz)
     out.mkdir(parents=True, exist_ok=True)
     save_toml(cfg, out / "config.toml")
+    write_text_atomic(out / SIZES_FILE, json.dumps(sz, indent=2, sort_keys=True) + "\n")
     calibrate(cfg)  # once, before the workers, so that they share the cached calibration
     if backend == "process":
         _warm_up(cfg)

@@ -39,7 +39,9 @@ def is_finished(spec: dict[str, Any]) -> bool:
         return False
     try:
         done = json.loads(p.read_text())
-    except ValueError:
+    except (OSError, ValueError):
+        return False
+    if not isinstance(done, dict):
         return False
     return done.get("config") == spec["config"] and done.get("post_trials") == spec["post_trials"]
 
@@ -103,13 +105,22 @@ def _clear_stale(spec: dict[str, Any], resume: bool) -> None:
     d = Path(spec["dir"])
     if resume:
         try:
-            same = tomllib.loads((d / "config.toml").read_text()) == spec["config"]
-        except (OSError, tomllib.TOMLDecodeError):
-            same = False
-        if same:
-            return
+            saved = tomllib.loads((d / "config.toml").read_text())
+        except (OSError, ValueError):
+            saved = None
+        if _same_but_trials(saved, spec["config"]):
+            return  # the same run, maybe extended: `learn` checks and continues it
     for name in _RUN_FILES:
         (d / name).unlink(missing_ok=True)
+
+
+def _same_but_trials(saved: Any, config: dict[str, Any]) -> bool:
+    if not isinstance(saved, dict) or not isinstance(saved.get("run"), dict):
+        return False
+    a, b = copy.deepcopy(saved), copy.deepcopy(config)
+    a["run"].pop("trials", None)
+    b["run"].pop("trials", None)
+    return a == b
 
 
 UnitFn = Callable[[dict[str, Any]], dict[str, Any]]

@@ -8,14 +8,17 @@ computed before the error stays on disk.
 from __future__ import annotations
 
 import argparse
-import signal
+import os
+import re
 import sys
 from pathlib import Path
-from typing import NoReturn
+from typing import Any, NoReturn
 
 from elegant_mj import __version__
-from elegant_mj.config import Config, resolve, set_value, validate
-from elegant_mj.errors import ElegantError
+from elegant_mj.cli.paths import check_out_dir, check_out_file, check_run_file
+from elegant_mj.cli.safety import run_guarded
+from elegant_mj.config import Config, apply_overrides, load_toml, resolve, set_value, validate
+from elegant_mj.errors import ConfigError, ResumeError
 
 
 class _Parser(argparse.ArgumentParser):
@@ -25,17 +28,56 @@ class _Parser(argparse.ArgumentParser):
 
 def _config_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--config", metavar="FILE.toml", help="load the configuration from TOML")
-    p.add_argument("--preset", default="default", help="default or paper (literal constants)")
+    p.add_argument("--preset", help="default or paper (literal constants); with --resume, the "
+                   "run's own config.toml is the default")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override one field, e.g. --set controller.epsilon=0.5 (repeatable)")
 
 
-def _resolve(args: argparse.Namespace, **fields: object) -> Config:
-    cfg = resolve(args.preset, args.config, args.overrides)
+def _resolve(args: argparse.Namespace, base: Config | None = None, **fields: object) -> Config:
+    """Preset (or `base`), TOML file, `--set`, then the command's own flags; validated."""
+    if base is not None:
+        cfg = base
+        apply_overrides(cfg, args.overrides)
+    else:
+        cfg = resolve(args.preset or "default", args.config, args.overrides)
     for key, value in fields.items():
         if value is not None:
             set_value(cfg, key, value)
     return validate(cfg)
+
+
+def _resume_base(args: argparse.Namespace, out: Path) -> Config | None:
+    """On --resume without --preset or --config, the run's own config.toml is the base, so
+    `--resume` alone continues the run as it was started (any flag given must still agree)."""
+    saved = out / "config.toml"
+    if not args.resume or args.preset is not None or args.config is not None:
+        return None
+    if not saved.is_file():
+        return None
+    return load_toml(saved, what="the run's config file")
+
+
+def _workers(n: int | None) -> int | None:
+    if n is not None and n < 1:
+        raise ConfigError(f"--workers must be at least 1, got {n}")
+    return n
+
+
+_ADDRESS = re.compile(r"((tcp|tls|ucx|ws|wss)://)?([A-Za-z0-9_.-]+|\[[0-9A-Fa-f:.]+\]):(\d{1,5})")
+
+
+def _address(args: argparse.Namespace) -> str | None:
+    a = args.address
+    if a is None:
+        return None
+    if args.backend != "dask":
+        raise ConfigError("--address is a Dask scheduler address; it needs --backend dask")
+    m = _ADDRESS.fullmatch(a)
+    if m is None or not 1 <= int(m.group(4)) <= 65535:
+        raise ConfigError(f"--address {a!r} is not a Dask scheduler address "
+                          f"(e.g. tcp://host:8786)")
+    return a
 
 
 def _float(text: str) -> float:
@@ -123,50 +165,78 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _cmd_learn(args: argparse.Namespace) -> None:
-    from elegant_mj.sim.runner import learn, load_weights
+    from elegant_mj.sim.run_files import check_run_dir, load_weights, read_trials
+    from elegant_mj.sim.runner import learn
 
-    cfg = _resolve(args, **{"trial.scale": args.scale, "run.trials": args.trials,
-                            "run.seed": args.seed})
+    if args.resume and args.weights:
+        raise ResumeError("--resume continues the run's own weights; it cannot start from "
+                          "--weights (drop one of them)")
+    out = check_out_dir(args.out)
+    cfg = _resolve(args, _resume_base(args, out), **{
+        "trial.scale": args.scale, "run.trials": args.trials, "run.seed": args.seed})
     if args.mcap:
         cfg.log.mcap = True
+    if cfg.log.mcap:
+        check_run_file(out, "log.mcap", "--mcap")
     weights = load_weights(args.weights, cfg.controller.n_cells) if args.weights else None
+    check_run_dir(cfg, out, args.resume, weights)  # reads and checks; writes nothing
+    if not args.resume:
+        done = len(read_trials(out / "trials.jsonl")[0])
+        if done or (out / "checkpoint.npz").exists():
+            raise ResumeError(f"{out} already holds a run ({done} trials); continue it with "
+                              f"--resume, or choose another --out")
     hook = None
     if cfg.log.mcap:
         from elegant_mj.logs.mcap_log import run_logger
 
-        hook = run_logger(cfg, Path(args.out) / "log.mcap")
+        hook = run_logger(cfg, out / "log.mcap")
     try:
-        summary = learn(cfg, args.out, weights=weights, resume=args.resume,
+        summary = learn(cfg, out, weights=weights, resume=args.resume,
                         progress=not args.quiet, logger=hook)
     finally:
         if hook is not None:
             hook.close()
     print(f"{summary.trials} trials, {summary.errors_total} errors, last error at trial "
-          f"{summary.last_error_trial}; results in {args.out}")
+          f"{summary.last_error_trial}; results in {out}")
 
 
 def _cmd_experiment(args: argparse.Namespace) -> None:
     from elegant_mj.experiments import registry
 
-    cfg = _resolve(args, **{"run.trials": args.trials})
-    registry.run_experiment(args.name, cfg, Path(args.out), seeds=args.seeds,
-                            workers=args.workers, resume=args.resume, mcap=args.mcap)
+    out = check_out_dir(args.out)
+    cfg = _resolve(args, _resume_base(args, out), **{"run.trials": args.trials})
+    if args.mcap:
+        cfg.log.mcap = True
+    registry.run_experiment(args.name, cfg, out, seeds=args.seeds,
+                            workers=_workers(args.workers), resume=args.resume, mcap=args.mcap)
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> None:
     from elegant_mj.experiments.reproduce import reproduce
 
-    cfg = _resolve(args)
-    reproduce(cfg, Path(args.out), full=args.full, workers=args.workers, backend=args.backend,
-              address=args.address, resume=args.resume)
+    out = check_out_dir(args.out)
+    workers, address = _workers(args.workers), _address(args)
+    cfg = _resolve(args, _resume_base(args, out))
+    reproduce(cfg, out, full=args.full, workers=workers, backend=args.backend,
+              address=address, resume=args.resume)
 
 
 def _cmd_model(args: argparse.Namespace) -> None:
     from elegant_mj.sim.model import export_xml
 
+    path = check_out_file(args.path, "model export")
     cfg = _resolve(args, **{"trial.scale": args.scale})
-    export_xml(cfg, args.path)
-    print(f"wrote {args.path}")
+    if path.is_file() or not path.exists():
+        # Export beside the target and rename it over, so that a failed write keeps the old.
+        tmp = path.with_name(path.name + ".tmp")
+        try:
+            export_xml(cfg, tmp)
+            os.replace(tmp, path)
+        finally:
+            tmp.unlink(missing_ok=True)
+    else:
+        export_xml(cfg, path)  # a device or pipe: written as it is
+    print(f"wrote {path}")
 
 
 def _cmd_bench(args: argparse.Namespace) -> None:
@@ -178,6 +248,10 @@ def _cmd_bench(args: argparse.Namespace) -> None:
 def _cmd_rollout(args: argparse.Namespace) -> None:
     from elegant_mj.cli.rollout import rollout_command
 
+    if args.out is not None:
+        check_out_dir(args.out)
+    if args.video is not None:
+        check_out_file(args.video, "--video")
     cfg = _resolve(args, **{"trial.scale": args.scale})
     rollout_command(cfg, args)
 
@@ -205,31 +279,19 @@ def _quiet_mujoco_warnings() -> None:
     absl_logging.set_verbosity(absl_logging.ERROR)
 
 
-def _sigterm(signum: int, frame: object) -> None:
-    raise KeyboardInterrupt
-
-
-def main(argv: list[str] | None = None) -> int:
+def _run(argv: list[str] | None) -> Any:
     try:
         args = build_parser().parse_args(argv)
     except SystemExit as exc:  # argparse: --help, or a one-line usage error
         return int(exc.code or 0) if not isinstance(exc.code, str) else 2
-    signal.signal(signal.SIGTERM, _sigterm)
     _quiet_mujoco_warnings()
-    try:
-        COMMANDS[args.command](args)
-    except ElegantError as exc:
-        print(f"elegant-mj: error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("elegant-mj: interrupted; finished results are on disk (use --resume)",
-              file=sys.stderr)
-        return 130
-    except ModuleNotFoundError as exc:
-        print(f"elegant-mj: error: missing module {exc.name!r} (is the package installed with "
-              f"its extras?)", file=sys.stderr)
-        return 2
+    COMMANDS[args.command](args)
     return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run one command; every failure ends in one line on stderr (see `cli.safety`)."""
+    return run_guarded(_run, argv)
 
 
 if __name__ == "__main__":

@@ -13,6 +13,13 @@ import tomli_w
 from elegant_mj.config.presets import PRESETS
 from elegant_mj.config.schema import Config
 from elegant_mj.errors import ConfigError
+from elegant_mj.files import write_text_atomic
+
+
+def short_repr(value: Any, limit: int = 60) -> str:
+    """repr() cut to one readable piece of an error line."""
+    r = repr(value)
+    return r if len(r) <= limit else r[: limit - 3] + "..."
 
 
 def to_dict(cfg: Config) -> dict[str, Any]:
@@ -88,6 +95,8 @@ def _parse_literal(text: str) -> Any:
         return tomllib.loads(f"v = {text}")["v"]
     except tomllib.TOMLDecodeError:
         return text
+    except RecursionError:
+        raise ConfigError(f"--set value nested too deeply: {short_repr(text)}") from None
 
 
 def apply_overrides(cfg: Config, overrides: list[str]) -> None:
@@ -120,25 +129,53 @@ def merge_dict(cfg: Config, data: dict[str, Any]) -> Config:
     return cfg
 
 
-def load_toml(path: str | Path, base: Config | None = None) -> Config:
-    """Load a TOML file over `base` (or over the preset the file names, or the defaults)."""
+MAX_CONFIG_BYTES = 1 << 20
+"""A configuration file is a few kB; anything past 1 MiB is not one (and /dev/zero never ends)."""
+
+
+def read_toml(path: str | Path, what: str = "config file") -> dict[str, Any]:
+    """Parse a TOML file; every way it can be unreadable or malformed is a ConfigError."""
     p = Path(path)
     try:
-        text = p.read_text(encoding="utf-8")
+        if not p.is_file():
+            kind = "a directory" if p.is_dir() else "not a regular file"
+            if not p.exists():
+                raise ConfigError(f"{what} {p} does not exist")
+            raise ConfigError(f"{what} {p} is {kind}")
+        with open(p, "rb") as fh:
+            raw = fh.read(MAX_CONFIG_BYTES + 1)
     except OSError as exc:
-        raise ConfigError(f"cannot read config file {p}: {exc.strerror or exc}") from None
+        raise ConfigError(f"cannot read {what} {p}: {exc.strerror or exc}") from None
+    if len(raw) > MAX_CONFIG_BYTES:
+        raise ConfigError(f"{what} {p} is larger than {MAX_CONFIG_BYTES >> 20} MiB")
     try:
-        data = tomllib.loads(text)
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{what} {p} is not UTF-8 text (byte {exc.start})") from None
+    try:
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"malformed TOML in {p}: {exc}") from None
+    except RecursionError:
+        raise ConfigError(f"malformed TOML in {p}: tables or arrays nested too deeply") from None
+
+
+def load_toml(path: str | Path, base: Config | None = None, what: str = "config file") -> Config:
+    """Load a TOML file over `base` (or over the preset the file names, or the defaults)."""
+    p = Path(path)
+    data = read_toml(p, what)
     preset = data.get("preset")
+    if preset is not None and (not isinstance(preset, str) or preset not in PRESETS):
+        raise ConfigError(f"preset in {p} must be one of default, paper, got {short_repr(preset)}")
     if base is None:
-        if preset is not None and preset not in PRESETS:
-            raise ConfigError(f"unknown preset {preset!r} in {p} (choose from default, paper)")
         base = PRESETS[preset or "default"]()
-    _merge(base, data)
+    try:
+        _merge(base, data)
+    except ConfigError as exc:
+        raise ConfigError(f"{p}: {exc}") from None
     return base
 
 
 def save_toml(cfg: Config, path: str | Path) -> None:
-    Path(path).write_text(tomli_w.dumps(to_dict(cfg)), encoding="utf-8")
+    """Write the configuration atomically: a failed write leaves the old file as it was."""
+    write_text_atomic(Path(path), tomli_w.dumps(to_dict(cfg)))

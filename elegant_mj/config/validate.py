@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import math
-from typing import Any
 
+from elegant_mj.config.compare import flatten as _flatten
 from elegant_mj.config.io import to_dict
 from elegant_mj.config.schema import _CHOICES, _RANGES, Config
 from elegant_mj.errors import ConfigError
@@ -50,12 +50,3 @@ def validate(cfg: Config) -> Config:
         raise ConfigError(f"course.gap_min ({co.gap_min}) exceeds course.gap_max ({co.gap_max})")
     return cfg
 
-
-def _flatten(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for k, v in d.items():
-        if isinstance(v, dict):
-            out.update(_flatten(v, f"{prefix}{k}."))
-        else:
-            out[f"{prefix}{k}"] = v
-    return out

@@ -26,8 +26,15 @@ from typing import Any
 import numpy as np
 
 from elegant_mj.config import Config, save_toml
-from elegant_mj.errors import WeightsError
+from elegant_mj.files import write_text_atomic
 from elegant_mj.sim.calibration import Calibration, calibrate, params_for
+from elegant_mj.sim.run_files import (
+    RUN_FILES,
+    check_run_dir,
+    load_weights,
+    save_checkpoint,
+    save_weights,
+)
 from elegant_mj.sim.trial import TrialResult, TrialRunner, d0_for_trial
 
 
@@ -47,74 +54,8 @@ class RunSummary:
         return dict(self.__dict__)
 
 
-def load_weights(path: str | Path, n_cells: int) -> np.ndarray:
-    """Load a weights file, checking that it is a finite float vector of n_cells entries."""
-    p = Path(path)
-    try:
-        w = np.load(p, allow_pickle=False)
-    except FileNotFoundError:
-        raise WeightsError(f"weights file {p} does not exist") from None
-    except (ValueError, OSError, EOFError) as exc:
-        raise WeightsError(f"weights file {p} is not a valid .npy array ({exc})") from None
-    if w.dtype.kind not in "fiu":
-        raise WeightsError(f"weights file {p} holds {w.dtype}, expected floats")
-    if w.shape != (n_cells,):
-        raise WeightsError(f"weights file {p} has shape {w.shape}, expected ({n_cells},) "
-                           f"(controller.n_cells = {n_cells})")
-    w = w.astype(np.float64)
-    if not np.all(np.isfinite(w)):
-        raise WeightsError(f"weights file {p} contains non-finite values")
-    return w
-
-
-RUN_FILES = ("trials.jsonl", "weights.npy", "checkpoint.npz", "summary.json")
-"""The files that make a run directory's result (what a fresh start must clear)."""
-
-
-def save_checkpoint(path: Path, w: np.ndarray, trials: int) -> None:
-    tmp = path.with_name(path.name + ".tmp.npz")
-    np.savez(tmp, weights=w, trials=np.int64(trials))
-    os.replace(tmp, path)
-
-
-def load_checkpoint(path: Path, n_cells: int) -> tuple[np.ndarray, int] | None:
-    if not path.exists():
-        return None
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            w = np.asarray(z["weights"], dtype=np.float64)
-            n = int(z["trials"])
-    except (ValueError, OSError, KeyError, EOFError) as exc:
-        raise WeightsError(f"checkpoint {path} is corrupt ({exc}); cannot resume") from None
-    if w.shape != (n_cells,) or not np.all(np.isfinite(w)):
-        raise WeightsError(f"checkpoint {path} holds weights of shape {w.shape}, expected "
-                           f"({n_cells},) finite values; cannot resume")
-    return w, n
-
-
-def save_weights(path: Path, w: np.ndarray) -> None:
-    tmp = path.with_name(path.name + ".tmp.npy")
-    np.save(tmp, w)
-    os.replace(tmp, path)
-
-
 def _write_json(path: Path, data: Any) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
-    os.replace(tmp, path)
-
-
-def _read_finished(path: Path) -> list[dict[str, Any]]:
-    """Finished trial records; a torn last line (from a kill mid-write) is dropped."""
-    if not path.exists():
-        return []
-    records = []
-    for line in path.read_text(encoding="utf-8").splitlines():
-        try:
-            records.append(json.loads(line))
-        except json.JSONDecodeError:
-            break
-    return records
+    write_text_atomic(path, json.dumps(data, indent=2) + "\n")
 
 
 def summarize(records: list[dict[str, Any]], cal: Calibration, cfg: Config,
@@ -129,6 +70,8 @@ def summarize(records: list[dict[str, Any]], cal: Calibration, cfg: Config,
         physics_steps=int(sum(r["physics_steps"] for r in records)), wall_s=round(wall_s, 3),
         outcomes=outcomes, seed=cfg.run.seed, scale=cfg.trial.scale)
 
+
+__all__ = ["RUN_FILES", "RunSummary", "learn", "load_weights", "save_weights", "summarize"]
 
 TrialHook = Callable[[int, TrialResult, np.ndarray], None]
 
@@ -145,34 +88,26 @@ def learn(cfg: Config, out: str | Path | None = None, weights: np.ndarray | None
     t0 = time.perf_counter()
     if logger is not None:
         log_every = logger.log_every
-    cal = calibration or calibrate(cfg)
     out_dir = Path(out) if out is not None else None
     records: list[dict[str, Any]] = []
+    # Everything on disk is read and checked before anything is simulated or written.
+    if out_dir is not None:
+        state = check_run_dir(cfg, out_dir, resume, weights)
+        records, weights = state.records, state.weights
+    cal = calibration or calibrate(cfg)
     if out_dir is not None:
         out_dir.mkdir(parents=True, exist_ok=True)
         save_toml(cfg, out_dir / "config.toml")
         _write_json(out_dir / "calibration.json", cal.to_dict())
         trials_path = out_dir / "trials.jsonl"
-        weights_path = out_dir / "weights.npy"
         if not resume:
             (out_dir / "checkpoint.npz").unlink(missing_ok=True)
+        # Keep the checked prefix: drop a torn line, or one written after the last checkpoint.
+        if trials_path.exists():
+            if trials_path.stat().st_size > state.keep_bytes:
+                os.truncate(trials_path, state.keep_bytes)
         else:
-            records = _read_finished(trials_path)
-            ckpt = load_checkpoint(out_dir / "checkpoint.npz", cfg.controller.n_cells)
-            if ckpt is not None:
-                weights, done = ckpt
-                if done > len(records):
-                    raise WeightsError(f"{trials_path} has {len(records)} trials but the "
-                                       f"checkpoint follows {done}; cannot resume")
-                records = records[:done]
-            elif records:
-                weights = load_weights(weights_path, cfg.controller.n_cells)
-            if records and records[-1]["trial"] != len(records):
-                raise WeightsError(f"{trials_path} is not a contiguous run; cannot resume")
-        # Rewrite the finished prefix, dropping any torn line.
-        with open(trials_path, "w", encoding="utf-8") as fh:
-            for r in records:
-                fh.write(json.dumps(r) + "\n")
+            trials_path.touch()
     runner = TrialRunner(cfg, params_for(cfg, cal), weights=weights, seed=cfg.run.seed,
                          log_every=log_every)
     start = len(records)

@@ -1,0 +1,148 @@
+"""How a command ends: one line on stderr for every failure, and fixed exit codes.
+
+- input and simulation errors (`ElegantError`), filesystem errors (disk full, file too large,
+  permission, ...), a closed stdout pipe, input nested too deeply, out of memory: exit 2;
+- SIGINT: 130, SIGTERM: 143, whatever the command was doing when it arrived. A second signal
+  while the first unwinds leaves at once with the same code (files are written atomically, so
+  that loses at most the trial in progress, which `--resume` runs again).
+- anything else is a bug: one line naming it, exit 2; `ELEGANT_MJ_DEBUG=1` re-raises it so the
+  traceback shows.
+
+Every line starts `elegant-mj: error:`.
+"""
+
+from __future__ import annotations
+
+import errno
+import os
+import signal
+import sys
+from collections.abc import Callable
+from typing import Any
+
+from elegant_mj.errors import ElegantError
+
+EXIT_CODES = {signal.SIGINT: 130, signal.SIGTERM: 143}
+_DEBUG_ENV = "ELEGANT_MJ_DEBUG"
+_REASONS = {
+    errno.ENOSPC: "no space left on the device (disk full)",
+    errno.EFBIG: "file too large (over the file-size limit)",
+    errno.EROFS: "read-only filesystem",
+    errno.EDQUOT: "disk quota exceeded",
+}
+
+
+class Interrupted(KeyboardInterrupt):
+    """SIGINT or SIGTERM arrived; a KeyboardInterrupt so that every `finally` and every
+    `except KeyboardInterrupt` that saves work runs as for Ctrl-C."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signum)
+        self.signum = signum
+
+
+def say(message: str) -> None:
+    """Write the one error line; a closed stderr cannot make it a second failure."""
+    try:
+        sys.stderr.write(f"elegant-mj: error: {message}\n")
+        sys.stderr.flush()
+    except (OSError, ValueError):
+        pass
+
+
+def _interrupt_text(signum: int) -> str:
+    name = signal.Signals(signum).name
+    return (f"interrupted by {name}; finished results are on disk (continue with --resume "
+            f"where the command has it)")
+
+
+class _Signals:
+    """Turns the first SIGINT/SIGTERM into `Interrupted` in the main process."""
+
+    def __init__(self) -> None:
+        self.pid = os.getpid()
+        self.first: int | None = None
+        self.saved: dict[int, Any] = {}
+
+    def __call__(self, signum: int, frame: object) -> None:
+        if os.getpid() != self.pid:
+            # A forked worker: its parent got the signal too (a terminal's Ctrl-C reaches the
+            # whole group) and reports it; the worker leaves quietly. Its last finished trial
+            # is on disk, the one in progress is run again on --resume.
+            os._exit(EXIT_CODES[signum])
+        if self.first is not None:
+            say(_interrupt_text(self.first) + "; stopped at once by a second signal")
+            os._exit(EXIT_CODES[self.first])
+        self.first = signum
+        raise Interrupted(signum)
+
+    def install(self) -> None:
+        for s in EXIT_CODES:
+            try:
+                self.saved[s] = signal.signal(s, self)
+            except ValueError:  # not the main thread (e.g. called from a test's thread)
+                pass
+
+    def restore(self) -> None:
+        for s, h in self.saved.items():
+            signal.signal(s, h)
+
+
+def os_error_text(exc: OSError) -> str:
+    reason = _REASONS.get(exc.errno or 0, exc.strerror or str(exc))
+    name = exc.filename
+    where = f"{name}: " if name else ""
+    return f"{where}{reason}; results finished before it are on disk"
+
+
+def run_guarded(fn: Callable[[Any], int], arg: Any) -> int:
+    """Run `fn(arg)` and map every way it can fail to (one stderr line, exit code)."""
+    sig = _Signals()
+    sig.install()
+    try:
+        try:
+            code = fn(arg)
+            sys.stdout.flush()  # a closed pipe shows here, not at interpreter exit
+            return code
+        except Interrupted as exc:
+            say(_interrupt_text(exc.signum))
+            return EXIT_CODES[exc.signum]
+        except KeyboardInterrupt:
+            say(_interrupt_text(signal.SIGINT))
+            return 130
+        except ElegantError as exc:
+            say(str(exc))
+            return 2
+        except BrokenPipeError:
+            # Keep the interpreter's final flush from failing again on the closed pipe.
+            try:
+                devnull = os.open(os.devnull, os.O_WRONLY)
+                os.dup2(devnull, sys.stdout.fileno())
+            except (OSError, ValueError):
+                pass
+            say("the output pipe was closed before all output was written")
+            return 2
+        except OSError as exc:
+            say(os_error_text(exc))
+            return 2
+        except RecursionError:
+            say("input nested too deeply to read")
+            return 2
+        except MemoryError:
+            say("out of memory")
+            return 2
+        except ModuleNotFoundError as exc:
+            say(f"missing module {exc.name!r} (is the package installed with its extras?)")
+            return 2
+        except Exception as exc:
+            if os.environ.get(_DEBUG_ENV):
+                raise
+            first = str(exc).splitlines()[0][:200] if str(exc) else ""
+            say(f"internal error, please report it: {type(exc).__name__}: {first} "
+                f"(set {_DEBUG_ENV}=1 for the traceback)")
+            return 2
+    except Interrupted as exc:  # arrived while handling another failure
+        say(_interrupt_text(exc.signum))
+        return EXIT_CODES[exc.signum]
+    finally:
+        sig.restore()
