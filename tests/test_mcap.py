@@ -495,7 +495,7 @@ def test_sigterm_leaves_a_valid_file(tmp_path, calibration):
     _wait_for_trials(proc, out, 3)
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 130, err
+    assert proc.returncode == 143, err  # 128 + SIGTERM
     done = (out / "trials.jsonl").read_text().count("\n")
     # The log has every trial of trials.jsonl, but for one if the signal came between the two.
     assert 3 <= done < 50

@@ -25,6 +25,11 @@ class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> NoReturn:
         self.exit(2, f"elegant-mj: error: {message} (see {self.prog} --help)\n")
 
+    def _print_message(self, message: str, file: Any = None) -> None:
+        # argparse swallows write errors; a closed stdout pipe is reported like any other.
+        if message:
+            (file or sys.stderr).write(message)
+
 
 def _config_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--config", metavar="FILE.toml", help="load the configuration from TOML")
@@ -227,6 +232,7 @@ def _cmd_model(args: argparse.Namespace) -> None:
     path = check_out_file(args.path, "model export")
     cfg = _resolve(args, **{"trial.scale": args.scale})
     if path.is_file() or not path.exists():
+        path.parent.mkdir(parents=True, exist_ok=True)
         # Export beside the target and rename it over, so that a failed write keeps the old.
         tmp = path.with_name(path.name + ".tmp")
         try:

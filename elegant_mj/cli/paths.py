@@ -72,8 +72,9 @@ def check_out_dir(text: str, flag: str = "--out") -> Path:
 
 
 def check_out_file(text: str, flag: str) -> Path:
-    """The file `text`, if it can be written: its directory exists and is writable, and it is
-    not a directory. An existing special file (/dev/null, a pipe) is written as it is."""
+    """The file `text`, if it can be written: not a directory, and its directory is (or can be
+    made, like `--out`) a writable directory. An existing special file (/dev/null, a pipe) is
+    written as it is."""
     if not text.strip():
         raise OutputPathError(f"{flag} is empty; give a file name")
     p = Path(text)
@@ -85,17 +86,12 @@ def check_out_file(text: str, flag: str) -> Path:
                 raise OutputPathError(f"{flag} {_show(p)} is a directory")
             if not p.is_file():
                 return p  # a device or pipe: no temporary file beside it
-        parent = p.parent
-        if anc != p and anc != parent:
-            if not anc.is_dir():
-                raise OutputPathError(f"{flag} {_show(p)} lies under {_show(anc)}, which is "
-                                      f"not a directory")
-            raise OutputPathError(f"{flag} {_show(p)}: directory {_show(parent)} does not "
-                                  f"exist")
-        if not parent.is_dir():
-            raise OutputPathError(f"{flag} {_show(p)} lies under {_show(parent)}, which is not "
+            _probe(p.parent, flag, p)
+            return p
+        if not anc.is_dir():
+            raise OutputPathError(f"{flag} {_show(p)} lies under {_show(anc)}, which is not "
                                   f"a directory")
-        _probe(parent, flag, p)
+        _probe(anc, flag, p)
     except OSError as exc:
         raise OutputPathError(f"{flag} {_show(p)}: {exc.strerror or exc}") from None
     return p

@@ -41,8 +41,12 @@ class Interrupted(KeyboardInterrupt):
         self.signum = signum
 
 
+_said: list[str] = []
+
+
 def say(message: str) -> None:
     """Write the one error line; a closed stderr cannot make it a second failure."""
+    _said.append(message)
     try:
         sys.stderr.write(f"elegant-mj: error: {message}\n")
         sys.stderr.flush()
@@ -71,7 +75,8 @@ class _Signals:
             # is on disk, the one in progress is run again on --resume.
             os._exit(EXIT_CODES[signum])
         if self.first is not None:
-            say(_interrupt_text(self.first) + "; stopped at once by a second signal")
+            if not _said:
+                say(_interrupt_text(self.first))
             os._exit(EXIT_CODES[self.first])
         self.first = signum
         raise Interrupted(signum)
@@ -85,20 +90,24 @@ class _Signals:
 
     def restore(self) -> None:
         for s, h in self.saved.items():
-            signal.signal(s, h)
+            # After a signal the process is on its way out with that signal's code: a late
+            # second one must not kill it by the default action instead.
+            signal.signal(s, signal.SIG_IGN if self.first is not None else h)
 
 
 def os_error_text(exc: OSError) -> str:
     reason = _REASONS.get(exc.errno or 0, exc.strerror or str(exc))
     name = exc.filename
-    where = f"{name}: " if name else ""
-    return f"{where}{reason}; results finished before it are on disk"
+    if exc.errno in _REASONS:
+        return f"cannot write {name}: {reason}" if name else f"cannot write: {reason}"
+    return f"{name}: {reason}" if name else reason
 
 
 def run_guarded(fn: Callable[[Any], int], arg: Any) -> int:
     """Run `fn(arg)` and map every way it can fail to (one stderr line, exit code)."""
     sig = _Signals()
     sig.install()
+    _said.clear()
     try:
         try:
             code = fn(arg)

@@ -229,8 +229,9 @@ def check_same_run(cfg: Config, out: Path, done: int | None, what: str = "run") 
     diffs = differences(saved, cfg)
     rest = [d for d in diffs if d[0] != "run.trials"]
     if rest:
-        raise ResumeError(f"cannot resume {out}: {describe(rest)} {_verb(rest)} from its config.toml "
-                          f"(nothing was written; use another --out for a new {what})")
+        raise ResumeError(f"cannot resume {out}: {describe(rest)} {_verb(rest)} from its "
+                          f"config.toml (nothing was written; use another --out for a new "
+                          f"{what})")
     if done is not None and cfg.run.trials < done:
         raise ResumeError(f"cannot resume {out}: run.trials = {cfg.run.trials} is fewer than "
                           f"the {done} trials already run there (nothing was written)")
