@@ -142,7 +142,9 @@ def analyse(cfg: Config, out: Path, p: dict[str, Any]) -> dict[str, Any]:
     tail_errors = np.zeros((len(heights), seeds), dtype=int)
     post_errors = np.zeros((len(heights), seeds), dtype=int)
     post_outcomes: list[dict[str, int]] = []
+    error_trials: list[list[list[int]]] = []  # [height][seed]: the claims vary the tail
     for i, row in enumerate(p["trained"]):
+        error_trials.append([])
         outcomes: dict[str, int] = {}
         for j, spec in enumerate(row):
             d = Path(spec["dir"])
@@ -152,6 +154,7 @@ def analyse(cfg: Config, out: Path, p: dict[str, Any]) -> dict[str, Any]:
             sd[i, j], counts[i, j] = sds, cnt
             tail = train[-min(TAIL, len(train)):]
             tail_errors[i, j] = sum(1 for r in tail if r["error"])
+            error_trials[i].append([int(r["trial"]) for r in train if r["error"]])
             post_errors[i, j] = sum(1 for r in post if r["error"])
             for r in post:
                 outcomes[r["outcome"]] = outcomes.get(r["outcome"], 0) + 1
@@ -184,6 +187,7 @@ def analyse(cfg: Config, out: Path, p: dict[str, Any]) -> dict[str, Any]:
         "sd_per_seed": _jsonable(sd),
         "footfalls_per_bin": counts.sum(axis=1).tolist(),
         "training_errors_last_50": tail_errors.tolist(),
+        "training_error_trials": error_trials,
         "post_error_rate": [round(float(e.sum()) / max(1, seeds * p["post_trials"]), 6)
                             for e in post_errors],
         "post_outcomes": post_outcomes,
@@ -192,6 +196,7 @@ def analyse(cfg: Config, out: Path, p: dict[str, Any]) -> dict[str, Any]:
             "trials": p["baseline_trials"],
             "sd": bst["mean"],
             "sd_spread": bst["spread"],
+            "sd_per_seed": _jsonable(bsd),
             "footfalls_per_bin": bcounts.sum(axis=1).tolist(),
             "sd_per_bin": _jsonable(b_per_bin),
             "sd_mean": None if not np.isfinite(b_all) else round(b_all, 6),

@@ -1,7 +1,9 @@
 """`elegant-mj reproduce`: run the paper's three experiments and write REPORT.md/.html.
 
-Sizes: `--quick` (default) finishes within 3 minutes on two cores; `--full` uses the paper's
-sizes (200 recorded trials per height, heights 0.2-1.4 u, 10 seeds for Experiment 1).
+Sizes: `--quick` (default) is small, a smoke test of every claim; `--full` is sized to decide
+each claim (below): the paper's 200 recorded trials per height over heights 0.2-1.4 u, 20
+seeds for Experiment 1, and 10 seeds per scale for Experiment 3 trained for 600 trials with
+snapshots after 150 and 300, so one run gives Experiment 3's verdicts at all three lengths.
 
 Every unit of work (one learning run) of all three experiments is submitted at once, so one
 pool or one Dask cluster serves the whole reproduction and no core idles between experiments;
@@ -22,8 +24,9 @@ import time
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 from elegant_mj.experiments import report as R
+from elegant_mj.experiments.claims_weights import training_length
+from elegant_mj.experiments.seed_replays import exp1_extras
 
 from elegant_mj.config import Config, save_toml
 from elegant_mj.errors import ConfigError, ResumeError
@@ -34,17 +37,22 @@ QUICK: dict[str, dict[str, Any]] = {
     "footstep_variance": {"seeds": 2, "trials": 100, "post_trials": 60,
                           "heights": [0.2, 0.4, 0.6, 0.8, 1.0, 1.2, 1.4],
                           "baseline_trials": 60, "baseline_seeds": 1},
-    "weights_size": {"seeds": 2, "trials": 120, "scales": [0.6, 1.1, 1.4]},
+    "weights_size": {"seeds": 2, "trials": 120, "scales": [0.6, 1.1, 1.4], "snapshots": [60]},
 }
 FULL: dict[str, dict[str, Any]] = {
-    "quick_learning": {"seeds": 10, "trials": 150},
+    # 20 seeds: one seed is a 5% step in a share of seeds, so that the claims about every run
+    # ("no more mistakes after about 100 trials") can tell "a few seeds" from "many".
+    "quick_learning": {"seeds": 20, "trials": 150},
     # The paper records (Exp. 2) and snapshots (Exp. 3) "after learning had converged" without
     # a trial count; 300 training trials leave room for our learning, whose last error in
     # Experiment 1 comes around trial 80-130, to converge before that.
     "footstep_variance": {"seeds": 5, "trials": 300, "post_trials": 200,
                           "heights": [0.2, 0.4, 0.6, 0.8, 1.0, 1.2, 1.4],
                           "baseline_trials": 200, "baseline_seeds": 2},
-    "weights_size": {"seeds": 6, "trials": 300, "scales": [0.6, 1.1, 1.4]},
+    # 10 seeds per scale; 600 trials with snapshots after 150 and 300: the 1.1 and 1.4 verdicts
+    # disagree with the paper, and the snapshots say whether that depends on training length.
+    "weights_size": {"seeds": 10, "trials": 600, "scales": [0.6, 1.1, 1.4],
+                     "snapshots": [150, 300]},
 }
 SIZES_ENV = "ELEGANT_MJ_REPRODUCE_SIZES"
 """JSON overrides of the sizes, e.g. '{"quick_learning": {"seeds": 2}}' (for tests and for
@@ -84,6 +92,10 @@ def resolve_sizes(full: bool, sizes: dict[str, dict[str, Any]] | None = None) ->
         for k in _INT_KEYS:
             if k in values and (not isinstance(values[k], int) or values[k] < 1):
                 raise ConfigError(f"size {exp}.{k} must be a positive integer, got {values[k]!r}")
+        snaps = values.get("snapshots", [])
+        if not isinstance(snaps, list) or not all(isinstance(t, int) and t > 0 for t in snaps):
+            raise ConfigError(f"size {exp}.snapshots must list positive trial counts, got "
+                              f"{snaps!r}")
         for k in ("heights", "scales"):
             if k in values and (not values[k] or not all(0.2 <= float(x) <= 1.5
                                                          for x in values[k])):
@@ -162,7 +174,7 @@ def reproduce(cfg: Config, out: Path, full: bool = False, workers: int | None = 
                                           "weights_size"))
     p2 = E2.plan(c2, d2, z2["seeds"], z2["heights"], z2["post_trials"], z2["baseline_trials"],
                  z2["baseline_seeds"])
-    p3 = E3.plan(c3, d3, z3["seeds"], z3["scales"])
+    p3 = E3.plan(c3, d3, z3["seeds"], z3["scales"], z3.get("snapshots", []))
     specs = E1.seed_specs(c1, d1, z1["seeds"]) + E2.all_specs(p2) + E3.all_specs(p3)
     n_todo = sum(1 for u in specs if not (resume and is_finished(u)))
     # Longest runs first, so that the pool does not end waiting on one long straggler.
@@ -181,7 +193,7 @@ def reproduce(cfg: Config, out: Path, full: bool = False, workers: int | None = 
             save_toml(c, d / "config.toml")
         s1 = E1.run(c1, d1, seeds=z1["seeds"], workers=workers, resume=True, backend=backend,
                     address=address, progress=False)
-        s1["extra"] = exp1_extras(c1, d1, z1["seeds"])
+        s1["extra"] = exp1_extras(c1, d1, z1["seeds"])  # every seed's replays
         (d1 / "summary.json").write_text(json.dumps(s1, indent=2) + "\n")
         steps.update(1)
         s2 = E2.analyse(c2, d2, p2)
@@ -193,6 +205,7 @@ def reproduce(cfg: Config, out: Path, full: bool = False, workers: int | None = 
             "quick_learning": s1, "footstep_variance": s2, "weights_size": s3}
         claims = R.all_claims(results)
         results["claims"] = [c.to_dict() for c in claims]
+        results["training_length"] = training_length(results)
         (out / "results.json").write_text(json.dumps(results, indent=2) + "\n")
         blocks = report_blocks(results, claims, (out / "config.toml").read_text())
         (out / "REPORT.md").write_text(R.to_markdown(blocks))
@@ -221,46 +234,6 @@ def _warm_up(cfg: Config) -> None:
     TrialRunner(cfg, params).run(cfg.trial.d0_min, max_steps=1)
 
 
-def exp1_extras(cfg: Config, d: Path, seeds: int) -> dict[str, Any]:
-    """Numbers for §4.1 claims that the Experiment 1 summary does not hold."""
-    from elegant_mj.experiments import quick_learning as E1
-
-    dirs = [d / f"seed-{s:03d}" for s in range(seeds)]
-    err = E1.error_matrix(dirs, cfg.run.trials)
-    after40 = float(err[:, 40:].mean()) if err.shape[1] > 40 else None
-    w0 = np.load(dirs[0] / "weights.npy")
-    first = json.loads((dirs[0] / "trials.jsonl").read_text().splitlines()[0])
-    d0 = float(first["d0"])
-
-    def min_stride(ff: list[float]) -> float | None:
-        # Strides between consecutive touchdowns that are both before the near face.
-        f = np.array([x for x in ff if x > 0.0])
-        return round(float(np.min(-np.diff(f))), 6) if f.size >= 2 else None
-
-    before = E1.replay(cfg, np.zeros_like(w0), d0, log_every=0)
-    after = E1.replay(cfg, w0, d0, log_every=0)
-    tonic = cfg.controller.tonic_bl
-    peaks, counts, relax = [], [], []
-    lo, hi = cfg.trial.d0_min, cfg.trial.d0_max
-    # Fig. 4's starts, a quarter stride apart (d0 and d0 + 1 S would approach identically).
-    for x0 in (lo + (hi - lo) * k for k in (0.1, 0.35, 0.6, 0.85)):
-        rel = np.abs(np.array(E1.replay(cfg, w0, float(x0), log_every=0).bl) - tonic) / tonic
-        peaks.append(float(rel.max()) if rel.size else 0.0)
-        counts.append(int(np.sum(rel > 0.02)))
-        walk_on = E1.replay(cfg, w0, float(x0), log_every=10, after_cycles=E1.AFTER_CYCLES)
-        peak, later = E1.relaxation(cfg, walk_on)
-        relax.append(later / peak if peak > 0 else 0.0)
-    return {"error_rate_after_40": None if after40 is None else round(after40, 6),
-            "fig3_d0": d0,
-            "fig3_footfalls_before": [round(x, 4) for x in before.footfalls],
-            "fig3_footfalls_after": [round(x, 4) for x in after.footfalls],
-            "fig3_min_stride_before": min_stride(before.footfalls),
-            "fig3_min_stride_after": min_stride(after.footfalls),
-            "fig4_peak_modulation": round(float(np.median(peaks)), 6),
-            "fig4_modulated_cycles": float(np.median(counts)),
-            "fig4_relaxed_fraction": round(float(np.median(relax)), 6)}
-
-
 def _pm(m: float | None, e: float | None) -> str:
     if m is None:
         return "n/a"
@@ -272,9 +245,9 @@ def report_blocks(results: dict[str, Any], claims: list[R.Claim],
     s1, s2, s3 = (results[k] for k in ("quick_learning", "footstep_variance", "weights_size"))
     sz = results["sizes"]
     verdicts = [c.verdict for c in claims]
-    tally = ", ".join(f"{verdicts.count(v)} {v}" for v in ("yes", "partly", "no", "n/a")
-                      if v in verdicts)
+    counts = R.tally(verdicts, sum(c.fragile for c in claims))
     e1, e2, e3 = DIRS["quick_learning"], DIRS["footstep_variance"], DIRS["weights_size"]
+    lengths = results.get("training_length", [])
     b: list[R.Block] = [
         R.heading("elegant_mj reproduction report", 1),
         R.para(f"Lewis & Simó (1999), *Elegant Stepping*, reproduced on a physical MuJoCo leg. "
@@ -282,9 +255,27 @@ def report_blocks(results: dict[str, Any], claims: list[R.Claim],
                f"from the runs in this directory (`results.json`)."),
         R.heading("Claims table"),
         R.para(f"Each claim of the paper's §4.1-4.3, how we test it, what we measured, and "
-               f"whether it holds ({tally}). The criteria are our reading of the paper's words; "
-               f"the thresholds are stated so that they can be disputed."),
+               f"whether it holds: **{counts}**. The criteria are our reading of the paper's "
+               f"words and are graded on seeds: a claim about every run (\"no more mistakes\", "
+               f"\"no perfect solution\") is contradicted by each seed that breaks it, a claim "
+               f"about typical behaviour needs most seeds. Intervals are 95% percentile-"
+               f"bootstrap CIs over seeds (scipy.stats.bootstrap, 2000 resamples). The last "
+               f"column says whether the verdict survives every value of each threshold's "
+               f"range (tables below); \"fragile\" names the values at which it changes."),
         R.claims_table(claims),
+        R.heading("Thresholds"),
+        R.para("Every free constant a verdict compares with, its default and the range tried "
+               "(one constant at a time, the others at their defaults)."),
+        R.thresholds_table(),
+        R.heading("Sensitivity"),
+        R.sensitivity_table(claims),
+        R.heading("Experiment 3 against training length"),
+        R.para("The same weights-vs-size claims graded on the weights after each number of "
+               "trials of the same runs (snapshots kept during one run per seed, not separate "
+               "runs), errors counted up to that trial."
+               if len(lengths) > 1 else
+               "This run kept no earlier snapshot: only the final weights are graded."),
+        R.training_length_table(lengths),
         R.heading("Sizes"),
         R.table(["experiment", "sizes"],
                 [[k, ", ".join(f"{kk} = {vv}" for kk, vv in v.items())] for k, v in sz.items()]),

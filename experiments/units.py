@@ -43,7 +43,16 @@ def is_finished(spec: dict[str, Any]) -> bool:
         return False
     if not isinstance(done, dict):
         return False
-    return done.get("config") == spec["config"] and done.get("post_trials") == spec["post_trials"]
+    snaps = spec.get("snapshots", [])
+    return (done.get("config") == spec["config"]
+            and done.get("post_trials") == spec["post_trials"]
+            and done.get("snapshots", []) == snaps
+            and all((p.parent / _snapshot(t)).exists() for t in snaps))
+
+
+def _snapshot(trials: int) -> str:
+    """The weights after `trials` trials of a run that keeps snapshots (spec "snapshots")."""
+    return f"weights-at-{trials:04d}.npy"
 
 
 def config_of(spec: dict[str, Any]) -> Config:
@@ -62,8 +71,22 @@ def run_unit(spec: dict[str, Any]) -> dict[str, Any]:
 
     cfg = config_of(spec)
     out = Path(spec["dir"])
+    snaps = [int(t) for t in spec.get("snapshots", [])]
+
+    def keep_snapshot(trial: int, _res: Any, w: np.ndarray) -> None:
+        if trial in snaps:
+            tmp = out / (_snapshot(trial) + ".tmp.npy")
+            np.save(tmp, w)
+            tmp.replace(out / _snapshot(trial))
+
     with optional_logger(cfg, out / "log.mcap") as logger:  # `experiment --mcap`: one per run
-        summary = learn(cfg, out, resume=True, logger=logger)
+        summary = learn(cfg, out, resume=True, logger=logger, on_trial=keep_snapshot)
+    if not all((out / _snapshot(t)).exists() for t in snaps):
+        # Killed between a snapshot trial's checkpoint and its snapshot (or resumed from a run
+        # without snapshots): the weights after that trial are gone, so run it again whole.
+        for name in _RUN_FILES:
+            (out / name).unlink(missing_ok=True)
+        summary = learn(cfg, out, resume=False, on_trial=keep_snapshot)
     result: dict[str, Any] = {"name": spec["name"], "summary": summary.to_dict()}
     n_post = int(spec.get("post_trials", 0))
     if n_post:
@@ -81,6 +104,8 @@ def run_unit(spec: dict[str, Any]) -> dict[str, Any]:
         (out / "post.jsonl").write_text("\n".join(lines) + "\n")
     result["config"] = spec["config"]
     result["post_trials"] = n_post
+    if snaps:
+        result["snapshots"] = snaps
     tmp = out / "unit.json.tmp"
     tmp.write_text(json.dumps(result, indent=2))
     tmp.replace(out / "unit.json")
@@ -112,6 +137,8 @@ def _clear_stale(spec: dict[str, Any], resume: bool) -> None:
             return  # the same run, maybe extended: `learn` checks and continues it
     for name in _RUN_FILES:
         (d / name).unlink(missing_ok=True)
+    for snap in d.glob("weights-at-*.npy"):
+        snap.unlink()
 
 
 def _same_but_trials(saved: Any, config: dict[str, Any]) -> bool:

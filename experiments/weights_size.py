@@ -1,18 +1,13 @@
 """Experiment 3, learned weights against obstacle size (§4.3, Fig. 7).
 
 One learning run per (scale, seed) at scales 0.6, 1.1 and 1.4; the weights after the last
-trial are the paper's "snapshot of the learned weights".
+trial are the paper's "snapshot of the learned weights". Runs may also keep snapshots of their
+weights after earlier trials (`snapshots`, e.g. 150 and 300 of a 600-trial run: one run gives
+the verdicts at every training length, as an uninterrupted run would).
 
-The paper's claims are about "broad areas in which no correction takes place" centred about
-cell indices 5, 15 and 25, which shrink with size. We make that measurable:
-- a cell is *near zero* when |w_i| < ZERO_W (weights have unit norm once learning starts; 40
-  equal weights would each be 0.16);
-- the *window* of a centre c is cells c-HALF_WINDOW .. c+HALF_WINDOW;
-- a window holds a *broad zero-correction area* when it holds a run of at least BROAD_RUN
-  consecutive near-zero cells;
-- *concentration*: the near-zero fraction inside the windows minus that of the other cells
-  up to the last window (a zone must stand out, not be the whole vector).
-Each is computed per seed and summarised by the median over seeds.
+The zero-correction areas are measured by experiments/zones.py; each scale's summary keeps
+every seed's weights and error trials, so the claims table can recompute them under other
+thresholds.
 """
 
 from __future__ import annotations
@@ -27,67 +22,43 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 from elegant_mj.experiments.units import run_units, unit_spec
+from elegant_mj.experiments.zones import BROAD_RUN, CENTRES, HALF_WINDOW, ZERO_W, zero_zones
 
 from elegant_mj.config import Config, save_toml
 from elegant_mj.sim.calibration import calibrate
 
 SCALES = (0.6, 1.1, 1.4)
-CENTRES = (5, 15, 25)
-HALF_WINDOW = 3
-ZERO_W = 0.05
-BROAD_RUN = 3
 TAIL = 50
 """Trials at the end of a run in which "perfect performance" (no error) is judged."""
 CRITERION = {"zero_w": ZERO_W, "centres": list(CENTRES), "half_window": HALF_WINDOW,
              "broad_run": BROAD_RUN, "tail": TAIL}
+__all__ = ["BROAD_RUN", "CENTRES", "HALF_WINDOW", "ZERO_W", "analyse", "plan", "run",
+           "scale_summary", "zero_zones"]
+
+
+def snapshot_name(trials: int) -> str:
+    return f"weights-at-{trials:04d}.npy"
 
 
 def plan(cfg: Config, out: Path, seeds: int,
-         scales: list[float] | tuple[float, ...] = SCALES) -> dict[str, Any]:
+         scales: list[float] | tuple[float, ...] = SCALES,
+         snapshots: list[int] | tuple[int, ...] = ()) -> dict[str, Any]:
+    snaps = sorted({int(t) for t in snapshots if 0 < int(t) < cfg.run.trials})
     rows = []
     for sc in scales:
         row = []
         for s in range(seeds):
-            row.append(unit_spec(cfg, out, f"s{sc:.1f}-seed-{s:03d}",
-                                 changes={"trial.scale": float(sc), "run.seed": s}))
+            spec = unit_spec(cfg, out, f"s{sc:.1f}-seed-{s:03d}",
+                             changes={"trial.scale": float(sc), "run.seed": s})
+            if snaps:
+                spec["snapshots"] = snaps
+            row.append(spec)
         rows.append(row)
-    return {"scales": [float(s) for s in scales], "runs": rows}
+    return {"scales": [float(s) for s in scales], "runs": rows, "snapshots": snaps}
 
 
 def all_specs(p: dict[str, Any]) -> list[dict[str, Any]]:
     return [s for row in p["runs"] for s in row]
-
-
-def _longest_run(mask: np.ndarray) -> int:
-    best = cur = 0
-    for v in mask:
-        cur = cur + 1 if v else 0
-        best = max(best, cur)
-    return best
-
-
-def zero_zones(w: np.ndarray, centres: tuple[int, ...] = CENTRES,
-               half: int = HALF_WINDOW, thr: float = ZERO_W) -> dict[str, Any]:
-    """Near-zero structure of one weight vector around the given centres."""
-    near = np.abs(np.asarray(w, dtype=float)) < thr
-    n = near.size
-    inside = np.zeros(n, dtype=bool)
-    per: list[dict[str, int]] = []
-    for c in centres:
-        lo, hi = max(0, c - half), min(n, c + half + 1)
-        inside[lo:hi] = True
-        win = near[lo:hi]
-        per.append({"centre": c, "near_zero": int(win.sum()), "longest_run": _longest_run(win),
-                    "broad": int(_longest_run(win) >= BROAD_RUN)})
-    last = min(n, max(centres) + half + 1)
-    outside = ~inside[:last]
-    in_frac = float(near[inside].mean()) if inside.any() else float("nan")
-    out_frac = float(near[:last][outside].mean()) if outside.any() else float("nan")
-    return {"windows": per, "near_zero_in_windows": int(sum(p["near_zero"] for p in per)),
-            "broad_areas": int(sum(p["broad"] for p in per)),
-            "inside_fraction": round(in_frac, 6), "outside_fraction": round(out_frac, 6),
-            "concentration": round(in_frac - out_frac, 6),
-            "all_zero": bool(np.all(np.asarray(w) == 0.0))}
 
 
 def _errors(path: Path) -> list[int]:
@@ -97,7 +68,7 @@ def _errors(path: Path) -> list[int]:
 
 def scale_summary(scale: float, weights: list[np.ndarray], errors: list[list[int]],
                   tail: int = TAIL) -> dict[str, Any]:
-    """One scale's numbers from its seeds' final weights and per-trial error flags."""
+    """One scale's numbers from its seeds' weights and per-trial error flags (0/1)."""
     W = np.array(weights, dtype=float)
     zones = [zero_zones(w) for w in W]
     tail_err = [int(sum(e[-min(tail, len(e)):])) for e in errors]
@@ -105,9 +76,14 @@ def scale_summary(scale: float, weights: list[np.ndarray], errors: list[list[int
     tail_n = min(tail, max(len(e) for e in errors))
     return {
         "scale": scale,
+        "trials": int(max(len(e) for e in errors)),
         "w_mean": [round(float(x), 6) for x in W.mean(axis=0)],
         "w_sd": [round(float(x), 6) for x in (W.std(axis=0, ddof=1) if len(W) > 1
                                               else np.zeros(W.shape[1]))],
+        # Every seed's weights and error trials: what the claims recompute under other
+        # thresholds (experiments/verdicts.py).
+        "w_per_seed": [[round(float(x), 6) for x in w] for w in W],
+        "error_trials": [[i + 1 for i, v in enumerate(e) if v] for e in errors],
         "zones_per_seed": zones,
         "median_near_zero_in_windows": float(np.median(
             [z["near_zero_in_windows"] for z in zones])),
@@ -124,19 +100,30 @@ def scale_summary(scale: float, weights: list[np.ndarray], errors: list[list[int
 
 
 def analyse(cfg: Config, out: Path, p: dict[str, Any]) -> dict[str, Any]:
-    per_scale, weights = [], []
-    for sc, row in zip(p["scales"], p["runs"], strict=True):
-        ws = [np.load(Path(spec["dir"]) / "weights.npy") for spec in row]
-        errs = [_errors(Path(spec["dir"]) / "trials.jsonl") for spec in row]
-        per_scale.append(scale_summary(sc, ws, errs))
-        weights.append(np.array(ws))
+    """Summaries of the final weights (`per_scale`) and of every snapshot (`by_trials`, the
+    final one last), the errors cut at the snapshot's trial."""
+    lengths = [*p.get("snapshots", []), cfg.run.trials]
+    by_trials: list[dict[str, Any]] = []
+    weights: list[np.ndarray] = []
+    for t in lengths:
+        per_scale = []
+        for sc, row in zip(p["scales"], p["runs"], strict=True):
+            name = "weights.npy" if t == cfg.run.trials else snapshot_name(t)
+            ws = [np.load(Path(spec["dir"]) / name) for spec in row]
+            errs = [_errors(Path(spec["dir"]) / "trials.jsonl")[:t] for spec in row]
+            per_scale.append(scale_summary(sc, ws, errs))
+            if t == cfg.run.trials:
+                weights.append(np.array(ws))
+        by_trials.append({"trials": t, "per_scale": per_scale})
     summary: dict[str, Any] = {
         "experiment": "weights-vs-size",
         "scales": p["scales"],
         "seeds": len(p["runs"][0]),
         "trials": cfg.run.trials,
+        "snapshots": list(p.get("snapshots", [])),
         "criterion": CRITERION,
-        "per_scale": per_scale,
+        "per_scale": by_trials[-1]["per_scale"],
+        "by_trials": by_trials,
         "figures": ["fig7_weights_vs_size.png"],
     }
     fig7(summary, weights, out / summary["figures"][0])
@@ -174,11 +161,12 @@ def fig7(s: dict[str, Any], weights: list[np.ndarray], path: Path) -> None:
 
 def run(cfg: Config, out: Path, seeds: int = 5, workers: int | None = None,
         resume: bool = False, backend: str = "process", address: str | None = None,
-        progress: bool = True, scales: list[float] | tuple[float, ...] = SCALES) -> dict[str, Any]:
+        progress: bool = True, scales: list[float] | tuple[float, ...] = SCALES,
+        snapshots: list[int] | tuple[int, ...] = ()) -> dict[str, Any]:
     out.mkdir(parents=True, exist_ok=True)
     save_toml(cfg, out / "config.toml")
     calibrate(cfg)
-    p = plan(cfg, out, seeds, scales)
+    p = plan(cfg, out, seeds, scales, snapshots)
     run_units(all_specs(p), workers=workers, resume=resume, backend=backend, address=address,
               desc="weights-vs-size", progress=progress)
     return analyse(cfg, out, p)

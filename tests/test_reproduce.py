@@ -19,7 +19,6 @@ from elegant_mj.experiments import report as R
 from elegant_mj.experiments.footstep_variance import bin_sds
 from elegant_mj.experiments.reproduce import SIZES_ENV, resolve_sizes
 from elegant_mj.experiments.units import is_finished, run_units
-from elegant_mj.experiments.weights_size import scale_summary, zero_zones
 
 from elegant_mj.errors import ConfigError, SimulationError
 
@@ -69,11 +68,14 @@ def test_process_reproduce_writes_the_report(process_run):
     # One table row per claim, with the verdict that results.json holds.
     claims = results["claims"]
     assert len(claims) >= 12
+    table = md.split("## Claims table")[1].split("## Thresholds")[0]
+    assert "## Sensitivity" in md and "## Experiment 3 against training length" in md
     for c in claims:
         assert c["verdict"] in ("yes", "partly", "no", "n/a")
-        rows = [ln for ln in md.splitlines() if ln.startswith("| §") or ln.startswith("| MODEL")]
+        rows = [ln for ln in table.splitlines()
+                if ln.startswith("| §") or ln.startswith("| MODEL")]
         row = [ln for ln in rows if c["claim"] in ln]
-        assert len(row) == 1 and row[0].endswith(f"| {c['verdict']} |"), c
+        assert len(row) == 1 and f"| {c['verdict']} | " in row[0], c
     assert "[model]" in md  # the configuration
     assert json.loads((out / "timing.json").read_text())["wall_s"] > 0
     s2 = results["footstep_variance"]
@@ -238,95 +240,56 @@ def test_footfalls_are_quantised_then_binned():
     assert np.allclose(sds, 1 / np.sqrt(12), atol=0.01)
 
 
-# ---- the claims follow the data -----------------------------------------------------------
-
-def _verdicts(claims: list[R.Claim]) -> dict[str, str]:
-    return {c.claim: c.verdict for c in claims}
-
-
-def _s1(last: list[int], errs: list[int], after40: float = 0.0,
-        strides: tuple[float, float] = (1.0, 0.8), relaxed: float = 0.1) -> dict[str, Any]:
-    return {"trials": 150, "last_error_trial": last, "median_last_error_trial":
-            float(np.median(last)), "errors_per_seed": errs,
-            "fig3": {"before_reflexes": 2, "after_reflexes": 0, "before_outcome": "cleared",
-                     "after_outcome": "cleared"},
-            "extra": {"error_rate_after_40": after40, "fig3_min_stride_before": strides[0],
-                      "fig3_min_stride_after": strides[1], "fig4_peak_modulation": 0.3,
-                      "fig4_modulated_cycles": 3.0, "fig4_relaxed_fraction": relaxed}}
-
-
-def test_quick_learning_claims_follow_the_data():
-    good = _verdicts(R.claims_quick_learning(_s1([40, 60, 80], [5, 6, 7])))
-    bad = _verdicts(R.claims_quick_learning(_s1([149, 150, 150], [40, 50, 60], after40=0.4,
-                                                strides=(1.0, 1.2))))
-    assert set(good.values()) == {"yes"}
-    assert set(bad.values()) - {"yes"} and list(bad.values()).count("no") >= 4
-    stuck = _verdicts(R.claims_quick_learning(_s1([40, 60, 80], [5, 6, 7], relaxed=0.9)))
-    fig4 = [k for k in stuck if "relaxes back" in k]
-    assert fig4 and stuck[fig4[0]] == "partly"  # modulated, but bl never relaxed
-
-
-def _s2(sd: list[list[float]], base: float, heights: list[float] | None = None,
-        tail: int = 0) -> dict[str, Any]:
-    heights = heights or [0.2, 0.6, 1.0, 1.4][: len(sd)]
-    return {"heights": heights, "sd": sd, "post_trials": 200, "post_error_rate": [0.0] * len(sd),
-            "training_errors_last_50": [[tail, 0]] * len(sd),
-            "baseline": {"sd_per_bin": [base] * 4, "sd_mean": base}}
-
-
-def test_footstep_claims_follow_the_data():
-    # SD falling toward the obstacle and with height, baseline at 1/sqrt(12).
-    falling = [[0.10 - 0.02 * i, 0.18 - 0.02 * i, 0.25 - 0.02 * i, 0.29] for i in range(4)]
-    good = _verdicts(R.claims_footstep_variance(_s2(falling, 0.29)))
-    assert set(good.values()) == {"yes"}
-    rising = [[0.30 + 0.02 * i, 0.25, 0.2, 0.15] for i in range(4)]
-    bad = _verdicts(R.claims_footstep_variance(_s2(rising, 0.18, tail=3)))
-    for claim, v in good.items():
-        assert bad[claim] != v, claim
-
-
-def _weights(zones: bool, rng: np.random.Generator) -> np.ndarray:
-    w = rng.choice([-1.0, 1.0], 40) * rng.uniform(0.1, 0.3, 40)
-    if zones:
-        for c in (5, 15, 25):
-            w[c - 2:c + 3] = 0.0
-    return w / np.linalg.norm(w)
-
-
-def test_weight_claims_follow_the_data():
-    rng = np.random.default_rng(1)
-    clean, dirty = [0] * 60, [0] * 50 + [1] * 10
-
-    def summary(zoned: dict[float, bool], errs: dict[float, list[int]]) -> dict[str, Any]:
-        per = [scale_summary(sc, [_weights(zoned[sc], rng) for _ in range(3)],
-                             [errs[sc]] * 3) for sc in (0.6, 1.1, 1.4)]
-        return {"per_scale": per, "criterion": {"zero_w": 0.05, "broad_run": 3,
-                                                "half_window": 3}}
-
-    paper = summary({0.6: True, 1.1: True, 1.4: False},
-                    {0.6: clean, 1.1: clean, 1.4: dirty})
-    v = _verdicts(R.claims_weights_size(paper))
-    assert v["Scale 0.6: fairly broad areas with no correction, centred about weight indices "
-             "5, 15 and 25."] == "yes"
-    assert v["Scale 1.4: these areas have disappeared."] == "yes"
-    assert v["At scale 1.4 no solution with perfect performance is found."] == "yes"
-    assert v["Smaller obstacles (0.6, 1.1) are learned with perfect performance."] == "yes"
-    other = summary({0.6: False, 1.1: True, 1.4: True},
-                    {0.6: dirty, 1.1: dirty, 1.4: clean})
-    w = _verdicts(R.claims_weights_size(other))
-    for claim in v:
-        assert w[claim] != v[claim] or claim.startswith("Scale 1.1"), claim
-    assert zero_zones(np.zeros(40))["all_zero"]
-
+# ---- the claims follow the data (fabricated results with known answers: test_claims.py) ----
 
 def test_report_table_changes_with_the_data(process_run):
+    """Edit the real run's results toward a known answer; the table's row must give it."""
     results = json.loads((process_run / "results.json").read_text())
-    table = R.to_markdown([R.claims_table(R.all_claims(results))])
+
+    def verdict_of(res: dict[str, Any], marker: str) -> tuple[str, str]:
+        md = R.to_markdown([R.claims_table(R.all_claims(res))])
+        row = next(ln for ln in md.splitlines() if marker in ln)
+        return tuple(row.rstrip(" |").split(" | ")[-2:])  # type: ignore[return-value]
+
     changed = copy.deepcopy(results)
-    changed["footstep_variance"]["baseline"]["sd_mean"] = 0.289
-    changed["quick_learning"]["median_last_error_trial"] = 42.0
-    changed["quick_learning"]["trials"] = 150
-    table2 = R.to_markdown([R.claims_table(R.all_claims(changed))])
-    assert table != table2
-    row = next(ln for ln in table2.splitlines() if "1/sqrt(12)" in ln and "MODEL.md" in ln)
-    assert row.endswith("| yes |")
+    base = np.array(changed["footstep_variance"]["baseline"]["sd_per_seed"], dtype=float)
+    changed["footstep_variance"]["baseline"]["sd_per_seed"] = np.full(base.shape,
+                                                                      0.289).tolist()
+    assert verdict_of(changed, "1/sqrt(12)") == ("yes", "stable")
+    changed["footstep_variance"]["baseline"]["sd_per_seed"] = np.full(base.shape,
+                                                                      0.40).tolist()
+    assert verdict_of(changed, "1/sqrt(12)") == ("no", "stable")
+    # Every seed errs at its run's last trial: "no more mistakes after ~100" is contradicted.
+    q = changed["quick_learning"]
+    q["trials"] = 150
+    q["extra"]["error_trials"] = [[1, 150] for _ in q["extra"]["error_trials"]]
+    assert verdict_of(changed, "no more mistakes") == ("no", "stable")
+    q["extra"]["error_trials"] = [[1, 60] for _ in q["extra"]["error_trials"]]
+    assert verdict_of(changed, "no more mistakes") == ("yes", "stable")
+
+
+def test_snapshots_equal_shorter_runs(tmp_path):
+    """A run's weights after trial 3 (kept as a snapshot of a 5-trial run) are those of a
+    3-trial run, bit for bit; a lost snapshot makes the unit run again whole."""
+    from elegant_mj.experiments.units import run_unit, unit_spec
+
+    from elegant_mj.config import Config
+    from elegant_mj.sim.runner import learn
+
+    cfg = Config()
+    cfg.run.trials = 5
+    spec = unit_spec(cfg, tmp_path, "long", changes={"trial.scale": 1.4})
+    spec["snapshots"] = [3]
+    run_unit(spec)
+    short = copy.deepcopy(cfg)
+    short.run.trials = 3
+    short.trial.scale = 1.4
+    learn(short, tmp_path / "short")
+    snap = np.load(tmp_path / "long" / "weights-at-0003.npy")
+    assert np.array_equal(snap, np.load(tmp_path / "short" / "weights.npy"))
+    assert not np.array_equal(snap, np.load(tmp_path / "long" / "weights.npy"))
+    assert is_finished(spec)
+    (tmp_path / "long" / "weights-at-0003.npy").unlink()
+    assert not is_finished(spec)
+    run_unit(spec)
+    assert np.array_equal(np.load(tmp_path / "long" / "weights-at-0003.npy"), snap)
