@@ -97,9 +97,11 @@ def resolve_sizes(full: bool, sizes: dict[str, dict[str, Any]] | None = None) ->
             raise ConfigError(f"size {exp}.snapshots must list positive trial counts, got "
                               f"{snaps!r}")
         for k in ("heights", "scales"):
-            if k in values and (not values[k] or not all(0.2 <= float(x) <= 1.5
-                                                         for x in values[k])):
-                raise ConfigError(f"size {exp}.{k} must list values in [0.2, 1.5]")
+            v = values.get(k, [0.2])
+            if not (isinstance(v, list) and v and all(
+                    isinstance(x, int | float) and not isinstance(x, bool) and 0.2 <= x <= 1.5
+                    for x in v)):
+                raise ConfigError(f"size {exp}.{k} must list numbers in [0.2, 1.5], got {v!r}")
     return out
 
 
@@ -117,6 +119,8 @@ def check_resume(cfg: Config, out: Path, sizes: dict[str, Any]) -> None:
     check_same_run(cfg, out, done=None, what="reproduction")
     p = out / SIZES_FILE
     saved: Any = None
+    if p.exists() and not p.is_file():
+        raise ResumeError(f"cannot resume {out}: {p} is not a regular file")
     try:
         if p.is_file():
             saved = json.loads(p.read_text(encoding="utf-8"))

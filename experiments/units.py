@@ -161,6 +161,10 @@ def run_units(specs: list[dict[str, Any]], workers: int | None = None, resume: b
     `fn` runs one unit (default `run_unit`); tests pass a stand-in to simulate crashes.
     """
     todo = [s for s in specs if not (resume and is_finished(s))]
+    from elegant_mj.sim.run_files import ALL_FILES, check_run_files
+
+    for s in todo:  # all checked before any unit is cleared or run
+        check_run_files(Path(s["dir"]), (*_RUN_FILES, *ALL_FILES, "log.mcap.prev"))
     for s in todo:
         _clear_stale(s, resume)
     if todo:

@@ -248,7 +248,10 @@ def _cmd_model(args: argparse.Namespace) -> None:
 def _cmd_bench(args: argparse.Namespace) -> None:
     from elegant_mj.bench.main import main_bench
 
-    main_bench(_resolve(args), repeats=max(1, args.repeats), trials=max(1, args.trials))
+    for flag, n in (("--repeats", args.repeats), ("--trials", args.trials)):
+        if n < 1:
+            raise ConfigError(f"{flag} must be at least 1, got {n}")
+    main_bench(_resolve(args), repeats=args.repeats, trials=args.trials)
 
 
 def _cmd_rollout(args: argparse.Namespace) -> None:

@@ -50,7 +50,7 @@ def say(message: str) -> None:
     try:
         sys.stderr.write(f"elegant-mj: error: {message}\n")
         sys.stderr.flush()
-    except (OSError, ValueError):
+    except Exception:
         pass
 
 

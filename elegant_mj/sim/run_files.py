@@ -182,6 +182,12 @@ class RunState:
     """Length of trials.jsonl's valid prefix (the lines of `records`)."""
 
 
+def check_run_files(out: Path, names: tuple[str, ...] = ALL_FILES) -> None:
+    """Every run file that exists in `out` is a regular file (not a directory, device, ...)."""
+    for name in names:
+        _is_file(out / name, "run file")
+
+
 def check_run_dir(cfg: Config, out: Path, resume: bool,
                   weights: np.ndarray | None = None) -> RunState:
     """Read and check the run directory `out` for a run of `cfg`; write nothing.
@@ -190,8 +196,7 @@ def check_run_dir(cfg: Config, out: Path, resume: bool,
     directory's config.toml must equal `cfg` field by field, except `run.trials`, which may
     change as long as it does not drop finished trials.
     """
-    for name in ALL_FILES:
-        _is_file(out / name, "run file")
+    check_run_files(out)
     if not resume:
         return RunState(weights=weights)
     if weights is not None:
