@@ -65,7 +65,7 @@ def run_unit(spec: dict[str, Any]) -> dict[str, Any]:
     """Run one unit in this process; returns its summary (also written to `unit.json`)."""
     import numpy as np
 
-    from elegant_mj.logs.mcap_log import optional_logger
+    from elegant_mj.logs.run_logger import optional_logger
     from elegant_mj.sim.runner import learn
     from elegant_mj.sim.trial import TrialRunner, d0_for_trial
 

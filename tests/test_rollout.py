@@ -124,15 +124,10 @@ def test_corrupt_weights_file(tmp_path, capsys):
     _one_line_error(capsys, code, "not a valid .npy")
 
 
-def test_mcap_uses_the_logger_or_says_it_is_missing(tmp_path, capsys):
+def test_mcap_uses_the_logger(tmp_path, capsys):
     out = tmp_path / "m"
     code = main(["rollout", "--policy", "cpg", "--episodes", "2", "--mcap", "--out", str(out),
                  *SHORT])
-    try:
-        from elegant_mj.logs.mcap_log import run_logger  # noqa: F401
-    except ImportError:
-        _one_line_error(capsys, code, "MCAP logging is not available")
-        return
     assert code == 0, capsys.readouterr().err
     from mcap.reader import make_reader
 
@@ -145,7 +140,6 @@ def test_mcap_uses_the_logger_or_says_it_is_missing(tmp_path, capsys):
 
 
 def test_mcap_needs_an_output_directory(capsys):
-    pytest.importorskip("elegant_mj.logs.mcap_log")
     _one_line_error(capsys, main(["rollout", "--mcap", *SHORT]), "--mcap needs --out")
 
 

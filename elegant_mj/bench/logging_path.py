@@ -11,7 +11,9 @@ from pathlib import Path
 from typing import Any
 
 from elegant_mj.config import Config
-from elegant_mj.logs.mcap_log import LegGeometry, McapRunLogger, log_every_for
+from elegant_mj.logs.info import info
+from elegant_mj.logs.run_logger import McapRunLogger, log_every_for
+from elegant_mj.logs.scene import LegGeometry
 from elegant_mj.sim.calibration import params_for
 from elegant_mj.sim.trial import TrialRunner, d0_for_trial
 
@@ -20,11 +22,11 @@ def bench_logging_paths(cfg: Config, cal: Any, trials: int = 10) -> dict[str, Ca
     """For `elegant-mj bench`: "logging" runs what the closed-loop path runs (a fresh runner,
     trials 0 .. trials-1) with logging at the default rate into a temporary file, and returns
     physics steps per second, closing the file included; "logging_bytes_per_sim_s" is the last
-    file's size per simulated second."""
+    file's size per simulated second and "logging_messages_per_run" its message count."""
     geometry = LegGeometry.from_config(cfg)
     tmp = Path(tempfile.mkdtemp(prefix="elegant_mj_bench_"))
     atexit.register(shutil.rmtree, tmp, True)
-    last = {"calls": 0, "bytes": 0.0, "sim_s": 0.0}
+    last = {"calls": 0, "bytes": 0.0, "sim_s": 0.0, "messages": 0.0}
 
     def logging() -> float:
         path = tmp / f"bench{last['calls']}.mcap"
@@ -42,10 +44,12 @@ def bench_logging_paths(cfg: Config, cal: Any, trials: int = 10) -> dict[str, Ca
         elapsed = time.perf_counter() - t0
         last["bytes"] = float(path.stat().st_size)
         last["sim_s"] = steps * cfg.model.timestep
+        last["messages"] = float(info(path).messages)
         path.unlink()
         return steps / elapsed
 
     def bytes_per_sim_s() -> float:
         return last["bytes"] / last["sim_s"] if last["sim_s"] else 0.0
 
-    return {"logging": logging, "logging_bytes_per_sim_s": bytes_per_sim_s}
+    return {"logging": logging, "logging_bytes_per_sim_s": bytes_per_sim_s,
+            "logging_messages_per_run": lambda: last["messages"]}

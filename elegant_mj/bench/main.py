@@ -115,7 +115,7 @@ def run_bench(cfg: Config | None = None, repeats: int = 5, trials: int = 10) -> 
     }
     for name, vals in extra.items():
         v = statistics.median(vals)
-        if name.endswith("_bytes_per_sim_s"):
+        if name.endswith(("_bytes_per_sim_s", "_messages_per_run")):
             out[name] = round(v)
             continue
         out[f"{name}_steps_per_s"] = round(v)

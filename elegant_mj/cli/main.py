@@ -192,7 +192,7 @@ def _cmd_learn(args: argparse.Namespace) -> None:
                               f"--resume, or choose another --out")
     hook = None
     if cfg.log.mcap:
-        from elegant_mj.logs.mcap_log import run_logger
+        from elegant_mj.logs.run_logger import run_logger
 
         hook = run_logger(cfg, out / "log.mcap")
     try:
@@ -266,12 +266,13 @@ def _cmd_rollout(args: argparse.Namespace) -> None:
 
 
 def _cmd_log(args: argparse.Namespace) -> None:
-    from elegant_mj.logs import mcap_tools
+    from elegant_mj.logs.info import print_info
+    from elegant_mj.logs.recover import recover
 
     if args.log_command == "info":
-        mcap_tools.print_info(args.file)
+        print_info(args.file)
     else:
-        mcap_tools.recover(args.input, args.output)
+        recover(args.input, args.output)
 
 
 COMMANDS = {"learn": _cmd_learn, "experiment": _cmd_experiment, "reproduce": _cmd_reproduce,

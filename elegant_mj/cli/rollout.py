@@ -8,7 +8,7 @@ Policies:
 Outputs in `--out DIR`: `rollouts.jsonl` (one line per episode, flushed as it ends: return,
 outcome, steps, reflexes, footfalls), `config.toml`, and `weights.npy` for the controller
 policies. `--video FILE.mp4` renders the side camera offscreen at about 30 frames per simulated
-second. `--mcap` writes `DIR/log.mcap` through `elegant_mj.logs.mcap_log`, if it is installed.
+second. `--mcap` writes `DIR/log.mcap` through `elegant_mj.logs.run_logger`.
 """
 
 from __future__ import annotations
@@ -124,13 +124,8 @@ class VideoRecorder:
 # ---- MCAP ----------------------------------------------------------------------------------------
 def mcap_logger(env: control.Environment, out: Path | None) -> Any:
     """`run_logger` writing DIR/log.mcap."""
-    try:
-        from elegant_mj.logs import mcap_log
-    except ImportError:
-        raise ConfigError("MCAP logging is not available") from None
-    make = getattr(mcap_log, "run_logger", None)
-    if not callable(make):
-        raise ConfigError("MCAP logging is not available")
+    from elegant_mj.logs.run_logger import run_logger as make
+
     if out is None:
         raise ConfigError("--mcap needs --out DIR (the log is written to DIR/log.mcap)")
     task: ElegantSteppingTask = env.task

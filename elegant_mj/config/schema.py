@@ -166,8 +166,10 @@ class LogConfig:
 
     mcap: bool = False
     """Write an MCAP log of the run."""
-    rate_hz: float = 100.0
-    """Logged frames per simulated second (every k-th physics step, k = 1/(rate dt))."""
+    rate_hz: float = 50.0
+    """Logged frames per simulated second (every k-th physics step, k = 1/(rate dt)). 50 Hz:
+    Lichtblick warns about topics above 60 Hz, a screen shows at most 60 frames a second, and
+    at 100 Hz the writer's per-message cost is 0.12-0.14 of the closed loop (docs/FOXGLOVE.md)."""
 
 
 @dataclass

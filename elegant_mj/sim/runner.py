@@ -86,6 +86,7 @@ def learn(cfg: Config, out: str | Path | None = None, weights: np.ndarray | None
     `trial(trial, result, weights)`, called with each trial's frames.
     """
     t0 = time.perf_counter()
+    initial_weights = weights  # trial 1's, before a resume replaces them with the checkpoint's
     if logger is not None:
         log_every = logger.log_every
     out_dir = Path(out) if out is not None else None
@@ -111,6 +112,9 @@ def learn(cfg: Config, out: str | Path | None = None, weights: np.ndarray | None
     runner = TrialRunner(cfg, params_for(cfg, cal), weights=weights, seed=cfg.run.seed,
                          log_every=log_every)
     start = len(records)
+    if logger is not None and hasattr(logger, "catch_up"):
+        # A resumed run's log gets every trial of trials.jsonl, re-simulated where it lacks one.
+        logger.catch_up(records, calibration=cal, initial_weights=initial_weights)
     runner.stepper.trials_started = start
     bar = None
     if progress:
