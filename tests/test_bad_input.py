@@ -409,7 +409,7 @@ CASES: list[tuple[str, Callable[[Ctx], list[str]], str]] = [
     ("resume-seed", lambda c: ["learn", "--out", str(c.run()), "--resume", "--seed", "5",
                                "--trials", "22", "--quiet"], "run.seed"),
     ("resume-log-rate", lambda c: ["learn", "--out", str(c.run()), "--resume", "--set",
-                                   "log.rate_hz=50", *TINY], "log.rate_hz"),
+                                   "log.rate_hz=25", *TINY], "log.rate_hz"),
     ("resume-log-mcap", lambda c: ["learn", "--out", str(c.run()), "--resume", "--mcap",
                                    *TINY], "log.mcap"),
     ("resume-preset", lambda c: ["learn", "--out", str(c.run()), "--resume", "--preset",

@@ -472,7 +472,7 @@ def test_cli_errors_are_one_line_and_exit_2(logged, tmp_path):
     proc.stdout.close()  # like `| head` exiting before the output is written
     err = proc.stderr.read().decode()
     assert proc.wait(timeout=120) == 2
-    assert err == "elegant-mj: error: output closed before `log info` finished (broken pipe)\n"
+    assert err.count("\n") == 1 and err.startswith("elegant-mj: error: ") and "pipe" in err
 
 
 def test_recover_truncated_files(logged, tmp_path):

@@ -8,8 +8,6 @@ the /trial markers, and every trial number missing from the sequence is named.
 from __future__ import annotations
 
 import json
-import os
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -21,7 +19,6 @@ from elegant_mj.logs.messages import REFLEX_TEXT
 from elegant_mj.logs.read import (
     READ_ERRORS,
     RECORD_LIMIT,
-    LogFileError,
     Scan,
     check_file,
     scan_messages,
@@ -252,15 +249,6 @@ def _trial_lines(li: LogInfo) -> list[str]:
 
 
 def print_info(path: str | Path) -> None:
-    """`elegant-mj log info FILE`. A reader that stops early (`| head`) ends it with one error
-    line, not a traceback."""
-    text = format_info(info(path))
-    try:
-        sys.stdout.write(text + "\n")
-        sys.stdout.flush()
-    except BrokenPipeError:
-        # Python would report the pipe again when it flushes stdout at exit.
-        devnull = os.open(os.devnull, os.O_WRONLY)
-        os.dup2(devnull, sys.stdout.fileno())
-        os.close(devnull)
-        raise LogFileError("output closed before `log info` finished (broken pipe)") from None
+    """`elegant-mj log info FILE` (a reader that stops early, `| head`, is the CLI's to report
+    as one line)."""
+    print(format_info(info(path)))
