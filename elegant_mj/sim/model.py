@@ -76,8 +76,15 @@ def _scale_spec(spec: mujoco.MjSpec, k: float) -> None:
         site.size = np.asarray(site.size) * k
 
 
-def build_spec(cfg: Config, obstacles: list[Obstacle] | None = None) -> mujoco.MjSpec:
-    """The scene with `obstacles` (default: one of `cfg.trial.scale`) and all sensors."""
+def build_spec(cfg: Config, obstacles: list[Obstacle] | None = None,
+               belt_end_m: float | None = None) -> mujoco.MjSpec:
+    """The scene with `obstacles` (default: one of `cfg.trial.scale`) and all sensors.
+
+    `belt_end_m` lengthens the belt to reach that belt-frame x, m (for courses, whose far end
+    passes under the leg; the default belt covers one obstacle's trial). It also turns off
+    MuJoCo's midphase (the belt body's precomputed bounding-volume tree), so that obstacle
+    boxes can be moved and resized through the model's fields, trial after trial
+    (`elegant_mj.sim.course`); the broadphase still prunes by each geom's own bounds."""
     if obstacles is None:
         obstacles = [Obstacle(cfg.trial.scale)]
     spec = mujoco.MjSpec.from_file(str(SCENE_XML))
@@ -105,6 +112,13 @@ def build_spec(cfg: Config, obstacles: list[Obstacle] | None = None) -> mujoco.M
     drive.ctrlrange = np.array([-2.0 * belt_v - 1e-6, 2.0 * belt_v + 1e-6])
 
     belt = spec.body("belt")
+    if belt_end_m is not None:
+        g = spec.geom("belt")
+        start = float(g.pos[0] - g.size[0])
+        end = max(float(g.pos[0] + g.size[0]), belt_end_m)
+        g.size = np.array([(end - start) / 2, g.size[1], g.size[2]])
+        g.pos = np.array([(end + start) / 2, g.pos[1], g.pos[2]])
+        spec.option.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_MIDPHASE)
     x = FIRST_OBSTACLE_LOCAL_M * k
     for i, ob in enumerate(obstacles):
         if not (0.2 <= ob.scale <= 1.5) or not math.isfinite(ob.scale):
@@ -137,8 +151,9 @@ def build_spec(cfg: Config, obstacles: list[Obstacle] | None = None) -> mujoco.M
     return spec
 
 
-def build_model(cfg: Config, obstacles: list[Obstacle] | None = None) -> mujoco.MjModel:
-    return build_spec(cfg, obstacles).compile()
+def build_model(cfg: Config, obstacles: list[Obstacle] | None = None,
+                belt_end_m: float | None = None) -> mujoco.MjModel:
+    return build_spec(cfg, obstacles, belt_end_m).compile()
 
 
 def export_xml(cfg: Config, path: str | Path, obstacles: list[Obstacle] | None = None) -> None:

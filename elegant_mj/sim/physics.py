@@ -26,10 +26,10 @@ class LegPhysics(dm_mujoco.Physics):
 
     @classmethod
     def build(cls, cfg: Config, obstacles: list[Obstacle] | None = None,
-              stride_m: float = 1.0) -> LegPhysics:
+              stride_m: float = 1.0, belt_end_m: float | None = None) -> LegPhysics:
         if obstacles is None:
             obstacles = [Obstacle(cfg.trial.scale)]
-        physics = cls.from_model(MjModel(build_model(cfg, obstacles)))
+        physics = cls.from_model(MjModel(build_model(cfg, obstacles, belt_end_m)))
         physics.configure(cfg, obstacles, stride_m)
         return physics
 

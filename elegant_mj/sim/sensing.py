@@ -100,6 +100,16 @@ def obstacle_contact(sd: np.ndarray, idx: np.ndarray) -> tuple[float, float]:
 
 
 @njit
+def contact_obstacle(sd: np.ndarray, idx: np.ndarray) -> int:
+    """Index of the first obstacle the foot or shank touches, -1 if none."""
+    for j in range(idx[I_N_OBS]):
+        for k in range(2):
+            if sd[idx[I_OBS0 + 2 * j + k] + C_FOUND] > 0.0:
+                return j
+    return -1
+
+
+@njit
 def belt_command(down: float, tp: np.ndarray) -> float:
     """Belt velocity command, m/s: toward the leg while the foot is in the air, 0 in stance.
 
@@ -131,7 +141,8 @@ def monitor_step(sd: np.ndarray, act_dot: np.ndarray, idx: np.ndarray, tp: np.nd
     controller, the belt gate and the observation read them there rather than sensing again.
 
     A reflex fires once per obstacle-contact episode, at its onset: paw placement (pp) if the
-    muscle is flexing (dFlex/dt > 0, MuJoCo's act_dot), paw extension (pe) otherwise. An episode
+    muscle is flexing (dFlex/dt > 0, MuJoCo's act_dot), paw extension (pe) otherwise. A
+    `reflexes` array with a 4th column also gets the index of the obstacle touched. An episode
     ends when contact has been absent for `debounce` s. Touchdowns are recorded as signed
     distances from the foot to the near face, in S; the first touchdown beyond the far face
     clears the trial.
@@ -153,6 +164,8 @@ def monitor_step(sd: np.ndarray, act_dot: np.ndarray, idx: np.ndarray, tp: np.nd
                 reflexes[n, 0] = reflex
                 reflexes[n, 1] = t
                 reflexes[n, 2] = math.floor(t / tp[TP_PERIOD] + 1e-9)
+                if reflexes.shape[1] > 3:  # which obstacle (a course has several)
+                    reflexes[n, 3] = contact_obstacle(sd, idx)
             ts[TS_N_REFLEX] = n + 1
         ts[TS_LAST_SEEN] = t
         if ts[TS_CONTACT_SINCE] < 0.0:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -10,8 +11,10 @@ import numpy as np
 from elegant_mj.config import Config
 from elegant_mj.controllers import REFLEX_NAMES, ElegantStepper, StepperParams
 from elegant_mj.errors import SimulationError
+from elegant_mj.sim import course as C
 from elegant_mj.sim import kernel as K
 from elegant_mj.sim import sensing as S
+from elegant_mj.sim.course import Course
 from elegant_mj.sim.model import Obstacle
 from elegant_mj.sim.native import MJ_STEP
 from elegant_mj.sim.physics import LegPhysics
@@ -27,6 +30,8 @@ class TrialResult:
     dbl: list[float]
     physics_steps: int
     frames: np.ndarray | None = field(default=None, repr=False)
+    course: Course | None = None
+    """The trial's course, if it ran one (`course.enabled`)."""
 
     @property
     def error(self) -> bool:
@@ -44,7 +49,17 @@ class TrialResult:
             "dbl": self.dbl,
             "outcome": self.outcome,
             "physics_steps": self.physics_steps,
+            **self._course_record(),
         }
+
+    def _course_record(self) -> dict[str, Any]:
+        """A course trial's extra keys: the course, and reflexes and footfalls per obstacle."""
+        if self.course is None:
+            return {}
+        per = C.per_obstacle(self.course, self.footfalls, self.reflexes, self.outcome)
+        return {"course": self.course.describe(), "obstacles": per,
+                "obstacle_errors": sum(1 for o in per if o["error"]),
+                "obstacles_cleared": sum(1 for o in per if o["cleared"])}
 
 
 def d0_for_trial(cfg: Config, seed: int, trial_index: int) -> float:
@@ -60,9 +75,20 @@ class TrialRunner:
     def __init__(self, cfg: Config, params: StepperParams, obstacles: list[Obstacle] | None = None,
                  weights: np.ndarray | None = None, seed: int = 0, log_every: int = 0) -> None:
         self.cfg = cfg
-        self.physics = LegPhysics.build(cfg, obstacles, stride_m=params.stride_m)
-        self.max_steps = round(cfg.trial.timeout_cycles * cfg.controller.period
-                                   / cfg.model.timestep) + 2
+        self.course_mode = cfg.course.enabled and obstacles is None
+        """Each trial runs a course drawn from (seed, trial) (`course.enabled`)."""
+        if self.course_mode:
+            # Built once with every box; each trial places its course (`sim.course`).
+            boxes = [Obstacle(0.2, gap_u=1.0)] * cfg.course.max_obstacles
+            self.physics = LegPhysics.build(cfg, boxes, stride_m=params.stride_m,
+                                            belt_end_m=C.belt_end_m(cfg, params.stride_m))
+            timeout_cycles = math.ceil(C.max_timeout_s(cfg, params.stride_m)
+                                       / cfg.controller.period)
+        else:
+            self.physics = LegPhysics.build(cfg, obstacles, stride_m=params.stride_m)
+            timeout_cycles = cfg.trial.timeout_cycles
+        self.max_steps = round(timeout_cycles * cfg.controller.period
+                               / cfg.model.timestep) + 2
         self.stepper = ElegantStepper(params, weights=weights, seed=seed,
                                       max_steps=self.max_steps)
         self.log_every = int(log_every)
@@ -70,22 +96,32 @@ class TrialRunner:
         """Where a divergence happened, for its error message (default: the trial's start)."""
         n_frames = self.max_steps // self.log_every + 2 if self.log_every > 0 else 1
         self._frames = np.zeros((n_frames, K.N_FIELDS))
-        self._footfalls = np.zeros(S.MAX_FOOTFALLS)
-        self._reflexes = np.zeros((S.MAX_REFLEXES, 3))
-        self._cycles = np.zeros((cfg.trial.timeout_cycles + 8, K.N_CYCLE_FIELDS))
+        self._footfalls = np.zeros(max(S.MAX_FOOTFALLS, timeout_cycles + 16))
+        self._reflexes = np.zeros((S.MAX_REFLEXES, 4))  # kind, t, cycle, obstacle
+        self._cycles = np.zeros((timeout_cycles + 8, K.N_CYCLE_FIELDS))
         self._ts = np.zeros(S.N_TS)
 
     @property
     def weights(self) -> np.ndarray:
         return self.stepper.w
 
-    def run(self, d0: float, max_steps: int | None = None, extra_steps: int = 0) -> TrialResult:
+    def run(self, d0: float, max_steps: int | None = None, extra_steps: int = 0,
+            course: Course | None = None) -> TrialResult:
         """One trial from d0. `extra_steps` > 0 walks on after the trial's end, for figures:
         frames and the per-cycle lists then include what follows; outcome, footfalls, reflexes
-        and physics_steps are those at the end."""
+        and physics_steps are those at the end. In course mode the trial runs `course`, by
+        default the one drawn from (seed, trial) for the stepper's next trial."""
         ph = self.physics
-        ph.reset_trial(d0)
         st = self.stepper
+        limit = self.max_steps
+        if self.course_mode:
+            if course is None:
+                course = C.draw_course(self.cfg, st.seed, st.trials_started, ph.stride_m)
+            C.place(ph, course)
+            limit = min(limit, round(ph.tp[S.TP_TIMEOUT_S] / self.cfg.model.timestep) + 2)
+        elif course is not None:
+            raise ValueError("this runner was built for fixed obstacles, not courses")
+        ph.reset_trial(d0)
         st.reset()
         d = ph.data.ptr
         m = ph.model.ptr
@@ -93,7 +129,7 @@ class TrialRunner:
             MJ_STEP, m._address, d._address, d.sensordata, d.ctrl, d.act_dot, d.qpos, d.qvel, d.act,
             ph.idx, ph.tp, self._ts, st.p, st.s, st.stm, st.act_trace, st.w, st.noise,
             self._footfalls, self._reflexes, self._cycles, self._frames, self.log_every,
-            self.max_steps if max_steps is None else max_steps, ph.muscle_id, ph.belt_id,
+            limit if max_steps is None else max_steps, ph.muscle_id, ph.belt_id,
             ph.knee_qpos, int(extra_steps))
         bad = ph.diverged()
         code = int(self._ts[S.TS_OUTCOME])
@@ -102,10 +138,13 @@ class TrialRunner:
             raise SimulationError(
                 f"physics diverged ({bad or 'non-finite state'}) at t = {self._ts[S.TS_T]:.3f} s "
                 f"{where}")
-        n_ff = min(n_ff, S.MAX_FOOTFALLS)
+        n_ff = min(n_ff, self._footfalls.shape[0])
         n_rf = min(n_rf, S.MAX_REFLEXES)
         reflexes = [{"kind": REFLEX_NAMES[int(r[0])], "t": round(float(r[1]), 6),
                      "cycle": int(r[2])} for r in self._reflexes[:n_rf]]
+        if course is not None:
+            for r, row in zip(reflexes, self._reflexes[:n_rf], strict=True):
+                r["obstacle"] = int(row[3])
         cyc = self._cycles[:n_cycles]
         return TrialResult(
             d0=d0,
@@ -116,4 +155,5 @@ class TrialRunner:
             dbl=[float(x) for x in cyc[:, K.C_DBL]],
             physics_steps=int(end),
             frames=self._frames[:n_frames].copy() if self.log_every > 0 else None,
+            course=course,
         )
