@@ -134,6 +134,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--backend", choices=["process", "dask"], default="process")
     p.add_argument("--address", help="Dask scheduler address, e.g. tcp://host:8786")
     p.add_argument("--resume", action="store_true")
+    p.add_argument("--extended", action="store_true",
+                   help="also run the three studies beyond the paper (gating, course, noise)")
+    _config_args(p)
+
+    p = sub.add_parser("study", help="a study beyond the paper: gating, course or noise")
+    p.add_argument("name", choices=["gating", "course", "noise"])
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--quick", action="store_true", help="small sizes, about a minute (default)")
+    g.add_argument("--full", action="store_true", help="10 seeds, the study's full sizes")
+    p.add_argument("--out", required=True, metavar="DIR")
+    p.add_argument("--workers", type=_int, help="worker processes (default: all cores)")
+    p.add_argument("--backend", choices=["process", "dask"], default="process")
+    p.add_argument("--address", help="Dask scheduler address, e.g. tcp://host:8786")
+    p.add_argument("--resume", action="store_true", help="skip the runs already finished")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
     _config_args(p)
 
     p = sub.add_parser("model", help="model utilities")
@@ -224,6 +239,21 @@ def _cmd_reproduce(args: argparse.Namespace) -> None:
     cfg = _resolve(args, _resume_base(args, out))
     reproduce(cfg, out, full=args.full, workers=workers, backend=args.backend,
               address=address, resume=args.resume)
+    if args.extended:
+        from elegant_mj.experiments.studies.run import extend_report
+
+        extend_report(cfg, out, full=args.full, workers=workers, backend=args.backend,
+                      address=address, resume=args.resume)
+
+
+def _cmd_study(args: argparse.Namespace) -> None:
+    from elegant_mj.experiments.studies.run import run_study
+
+    out = check_out_dir(args.out)
+    workers, address = _workers(args.workers), _address(args)
+    cfg = _resolve(args, _resume_base(args, out))
+    run_study(args.name, cfg, out, full=args.full, workers=workers, resume=args.resume,
+              backend=args.backend, address=address, progress=not args.quiet)
 
 
 def _cmd_model(args: argparse.Namespace) -> None:
@@ -276,6 +306,7 @@ def _cmd_log(args: argparse.Namespace) -> None:
 
 
 COMMANDS = {"learn": _cmd_learn, "experiment": _cmd_experiment, "reproduce": _cmd_reproduce,
+            "study": _cmd_study,
             "model": _cmd_model, "bench": _cmd_bench, "rollout": _cmd_rollout, "log": _cmd_log}
 
 

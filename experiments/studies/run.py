@@ -1,0 +1,167 @@
+"""`elegant-mj study gating|course|noise` and the "Beyond the paper" part of
+`elegant-mj reproduce --extended`.
+
+A study plans its learning runs, submits them all at once (`run_units`: process pool or Dask,
+resume, progress), analyses the saved runs, and writes `results.json`, its figures,
+`REPORT.md` (and `.html`) and `config.toml` into its directory.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import os
+import time
+from pathlib import Path
+from typing import Any
+
+from elegant_mj.experiments import report as R
+from elegant_mj.experiments.studies import common as U
+from elegant_mj.experiments.studies import course, gating, noise
+
+from elegant_mj.config import Config
+from elegant_mj.errors import ConfigError
+
+STUDIES = {"gating": gating, "course": course, "noise": noise}
+TITLES = {"gating": "Study: gating ablation (Exp 4)", "course": "Study: cluttered terrain "
+          "(Exp 5)", "noise": "Study: noisy vision (Exp 6)"}
+
+
+SIZES_ENV = "ELEGANT_MJ_STUDY_SIZES"
+"""JSON overrides of the sizes, e.g. '{"gating": {"seeds": 2, "trials": 50}}' (for trying other
+sizes from the command line; they are recorded in results.json and the report)."""
+
+
+def sizes(name: str, full: bool, override: dict[str, Any] | None = None) -> dict[str, Any]:
+    """The preset's sizes, then $ELEGANT_MJ_STUDY_SIZES[name], then `override`; checked."""
+    mod = STUDIES[name]
+    sz = copy.deepcopy(mod.SIZES["full" if full else "quick"])
+    layers = []
+    env = os.environ.get(SIZES_ENV)
+    if env:
+        try:
+            allv = json.loads(env)
+        except ValueError as exc:
+            raise ConfigError(f"${SIZES_ENV} is not valid JSON: {exc}") from None
+        if not isinstance(allv, dict) or not all(isinstance(v, dict) for v in allv.values()):
+            raise ConfigError(f"${SIZES_ENV} must map study names to objects of sizes")
+        unknown = set(allv) - set(STUDIES)
+        if unknown:
+            raise ConfigError(f"${SIZES_ENV} names unknown studies {sorted(unknown)}")
+        layers.append(allv.get(name, {}))
+    layers.append(override or {})
+    for layer in layers:
+        for k, v in layer.items():
+            if k not in sz:
+                raise ConfigError(f"unknown size {name}.{k} (choose from {', '.join(sz)})")
+            sz[k] = v
+    for k, v in sz.items():
+        if k == "scales":
+            if not isinstance(v, list) or not v or not all(
+                    isinstance(x, int | float) and 0.2 <= x <= 1.5 for x in v):
+                raise ConfigError(f"size {name}.scales must list scales in [0.2, 1.5]")
+        elif k == "scale":
+            if not isinstance(v, int | float) or not 0.2 <= v <= 1.5:
+                raise ConfigError(f"size {name}.scale must be in [0.2, 1.5], got {v!r}")
+        elif not isinstance(v, int) or isinstance(v, bool) or v < 1:
+            raise ConfigError(f"size {name}.{k} must be a positive integer, got {v!r}")
+    if sz.get("seeds", 2) < 2:
+        raise ConfigError(f"size {name}.seeds must be at least 2 (CIs are over seeds)")
+    return sz
+
+
+def run_study(name: str, cfg: Config, out: Path, full: bool = False, workers: int | None = None,
+              resume: bool = False, backend: str = "process", address: str | None = None,
+              progress: bool = True, size_override: dict[str, Any] | None = None
+              ) -> dict[str, Any]:
+    if name not in STUDIES:
+        raise ConfigError(f"unknown study {name!r} (choose from {', '.join(STUDIES)})")
+    mod = STUDIES[name]
+    t0 = time.perf_counter()
+    sz = sizes(name, full, size_override)
+    U.save_config(cfg, out)
+    from elegant_mj.sim.calibration import calibrate
+
+    calibrate(cfg)  # once, before the workers, so that they share the cached calibration
+    if backend == "process":
+        from elegant_mj.experiments.reproduce import _warm_up
+
+        _warm_up(cfg)  # forked workers inherit the compiled loop
+    specs = mod.plan(cfg, out, sz)
+    U.run(specs, workers, resume, backend, address, f"study {name}: learning runs", progress)
+    res = mod.analyse(cfg, out, sz)
+    res["preset"] = "full" if full else "quick"
+    U.write_results(out, res)
+    text = (out / "config.toml").read_text()
+    blocks = [R.heading(TITLES[name], 1),
+              R.para(f"Preset **{res['preset']}**; every number below is computed from the runs "
+                     f"in this directory (`results.json`, `runs/`)."),
+              *mod.blocks(res, level=2),
+              R.heading("Configuration", 2),
+              R.para("The base configuration; each run's own `config.toml` (under `runs/`) adds "
+                     "its condition, seed and trial count."),
+              R.code(text, "toml")]
+    (out / "REPORT.md").write_text(R.to_markdown(blocks))
+    (out / "REPORT.html").write_text(R.to_html(blocks, TITLES[name]))
+    wall = time.perf_counter() - t0
+    timing: dict[str, Any] = {"wall_s": round(wall, 2), "runs": len(specs), "backend": backend,
+                              "workers": workers, "resumed": resume}
+    if name == "course":
+        # Kept out of results.json and the report, which a resumed run reproduces byte for byte.
+        timing["placement_cost"] = course.placement_cost(cfg)
+    (out / "timing.json").write_text(json.dumps(timing, indent=2) + "\n")
+    if progress:
+        print(f"study {name}: {len(specs)} learning runs, {wall:.0f} s; report in "
+              f"{out / 'REPORT.md'}")
+    return res
+
+
+def beyond_the_paper(cfg: Config, out: Path, full: bool, workers: int | None, resume: bool,
+                     backend: str, address: str | None, progress: bool = True
+                     ) -> list[R.Block]:
+    """Run the three studies under `out/studies/NAME`; the report section "Beyond the paper"."""
+    blocks: list[R.Block] = [R.heading("Beyond the paper", 2), R.para(
+        "Three studies the paper motivates but never ran (MODEL.md §7): whether the gate of "
+        "eq. 2 is what makes learning quick, cluttered terrain, and noisy vision. Each has its "
+        "own report, results.json and runs under `studies/`.")]
+    for name, mod in STUDIES.items():
+        res = run_study(name, cfg, out / "studies" / name, full=full, workers=workers,
+                        resume=resume, backend=backend, address=address, progress=progress)
+        blocks += mod.blocks(res, prefix=f"studies/{name}/", level=3)
+    return blocks
+
+
+def extend_report(cfg: Config, out: Path, full: bool, workers: int | None, resume: bool,
+                  backend: str, address: str | None, progress: bool = True) -> None:
+    """`reproduce --extended`: the studies, and their section inserted into the reproduction's
+    REPORT.md and REPORT.html (before its method notes, or at the end)."""
+    blocks = beyond_the_paper(cfg, out, full, workers, resume, backend, address, progress)
+    md = out / "REPORT.md"
+    md.write_text(insert_section(md.read_text() if md.exists() else "",
+                                 R.to_markdown(blocks), "\n## Method notes"))
+    page = out / "REPORT.html"
+    body = R.to_html(blocks, "").split("<body>", 1)[1].rsplit("</body>", 1)[0]
+    text = page.read_text() if page.exists() else ""
+    page.write_text(insert_section(text, body, "<h2>Method notes", "</body>"))
+
+
+def insert_section(text: str, section: str, before: str, fallback: str | None = None) -> str:
+    """`text` with `section` inserted before the first `before` (else before `fallback`, else
+    at the end). A section already there (a rerun) is replaced, not repeated."""
+    start = text.find(BEYOND_MD if fallback is None else BEYOND_HTML)
+    if start >= 0:
+        end = text.find(before, start + 1)
+        if end < 0 and fallback is not None:
+            end = text.find(fallback, start + 1)
+        text = text[:start] + (text[end:] if end >= 0 else "")
+    at = text.find(before)
+    if at < 0 and fallback is not None:
+        at = text.find(fallback)
+    if at < 0:
+        at = len(text)
+    sep = "\n" if fallback is None else ""
+    return text[:at] + sep + section + text[at:]
+
+
+BEYOND_MD = "## Beyond the paper"
+BEYOND_HTML = "<h2>Beyond the paper</h2>"
