@@ -94,8 +94,11 @@ def run_study(name: str, cfg: Config, out: Path, full: bool = False, workers: in
     U.write_results(out, res)
     text = (out / "config.toml").read_text()
     blocks = [R.heading(TITLES[name], 1),
-              R.para(f"Preset **{res['preset']}**; every number below is computed from the runs "
-                     f"in this directory (`results.json`, `runs/`)."),
+              R.para(f"Preset **{res['preset']}**, sizes "
+                     f"{', '.join(f'{k} = {v}' for k, v in sz.items())}"
+                     f"{' (set by $' + SIZES_ENV + ')' if os.environ.get(SIZES_ENV) else ''}; "
+                     f"every number below is computed from the runs in this directory "
+                     f"(`results.json`, `runs/`)."),
               *mod.blocks(res, level=2),
               R.heading("Configuration", 2),
               R.para("The base configuration; each run's own `config.toml` (under `runs/`) adds "
