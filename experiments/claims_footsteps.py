@@ -148,7 +148,7 @@ def sd_falls_with_size(results: dict[str, Any], th: Th) -> Claim:
         "§4.2, Fig. 6", "The uncertainty reduces with increasing object size.",
         f"Spearman correlation of height with the SD averaged over bins and seeds <= "
         f"{th['rho']:g}, its 95% CI (seeds resampled) below 0 (partly: < 0; no: >= 0).",
-        f"Spearman {fmt(rho)} [{fmt(lo)}, {fmt(hi)}]; per seed replicate (seed k at every "
+        f"Spearman {fmt(rho)} [{fmt(lo)}, {fmt(hi)}] (95% CI); per seed replicate (seed k at every "
         f"height) {share_ci(neg)} <= {th['rho']:g}; mean SD per height "
         f"{[fmt(x, 3) for x in mean_sd]}", v)
 

@@ -112,8 +112,8 @@ def no_errors_after_100(results: dict[str, Any], th: Th) -> Claim:
         "§4.1", "After about 100 trials, no more mistakes are made in the gait.",
         f"A claim about every run: a seed contradicts it when it makes a mistake (a trial with "
         f"a reflex) after trial {cut:g}; needs >= {cut + 10:g} trials. {universal_words(th)}.",
-        f"{share_ci(late)} seeds err after trial {cut:g} (last-error trial per seed {last}; "
-        f"median {with_ci(last, nd=1)}) in {trials}-trial runs", v)
+        f"{share_ci(late)} seeds err after trial {cut:g} of {trials}; last-error trial per "
+        f"seed {last}; median {with_ci(last, nd=1)}", v)
 
 
 def performs_well_after_40(results: dict[str, Any], th: Th) -> Claim:

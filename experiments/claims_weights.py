@@ -106,9 +106,9 @@ def decreased_at_11(results: dict[str, Any], th: Th) -> Claim:
     none = sum(1 for z in zb if z["broad_areas"] == 0)
     return Claim(
         "§4.3, Fig. 7B", claim, crit,
-        f"near-zero cells in windows: 0.6 {with_ci(_nz(za), nd=1)} -> 1.1 "
-        f"{with_ci(_nz(zb), nd=1)} (medians [95% CI]; change {_diff_ci(_nz(za), _nz(zb))}); "
-        f"{share_ci(kept)} 1.1 seeds keep >= {keep} broad areas, {none} keep none", v)
+        f"{share_ci(kept)} 1.1 seeds keep >= {keep} broad areas, {none} keep none; near-zero "
+        f"cells in windows: 0.6 {with_ci(_nz(za), nd=1)} -> 1.1 {with_ci(_nz(zb), nd=1)} "
+        f"(medians [95% CI]), change {_diff_ci(_nz(za), _nz(zb))}", v)
 
 
 def gone_at_14(results: dict[str, Any], th: Th) -> Claim:
@@ -131,8 +131,8 @@ def gone_at_14(results: dict[str, Any], th: Th) -> Claim:
         v = "partly"  # gone, but 1.4 keeps more near-zero cells than 1.1: no trend with size
     return Claim(
         "§4.3, Fig. 7C", claim, crit,
-        f"{share_ci(gone)} 1.4 seeds have no broad area (broad areas per seed "
-        f"{[z['broad_areas'] for z in zc]}); near-zero cells in windows: 0.6 "
+        f"{share_ci(gone)} 1.4 seeds have no broad area; broad areas per seed "
+        f"{[z['broad_areas'] for z in zc]}; near-zero cells in windows: 0.6 "
         f"{np.median(_nz(za)):.1f}, 1.1 {'n/a' if nb is None else f'{nb:.1f}'}, 1.4 "
         f"{with_ci(_nz(zc), nd=1)}", v)
 
@@ -149,8 +149,8 @@ def never_perfect_at_14(results: dict[str, Any], th: Th) -> Claim:
     perfect = [e == 0 for e in errs]
     return Claim(
         "§4.3", claim, crit,
-        f"{share_ci(perfect)} 1.4 seeds contradict it (no error in their last {tail} of "
-        f"{c['trials']} trials; errors per seed {errs})",
+        f"{share_ci(perfect)} 1.4 seeds contradict it, error-free in their last {tail} of "
+        f"{c['trials']} trials; errors there per seed {errs}",
         universal(sum(perfect), len(perfect), th))
 
 
@@ -167,7 +167,8 @@ def perfect_when_small(results: dict[str, Any], th: Th) -> Claim:
     bad = [e > 0 for errs in per.values() for e in errs]
     txt = "; ".join(f"{sc}: errors per seed {errs}" for sc, errs in per.items())
     return Claim("§4.3 (implied)", claim, crit,
-                 f"{share_ci(bad)} seeds contradict it (err in their last {tail} trials); {txt}",
+                 f"{share_ci(bad)} seeds contradict it, erring in their last {tail} trials; "
+                 f"{txt}",
                  universal(sum(bad), len(bad), th))
 
 

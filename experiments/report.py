@@ -17,8 +17,8 @@ from typing import Any
 from elegant_mj.experiments import claims_footsteps, claims_learning, claims_weights
 from elegant_mj.experiments.verdicts import THRESHOLDS, Claim, evaluate
 
-__all__ = ["Claim", "all_claims", "claims_table", "sensitivity_table", "tally",
-           "to_html", "to_markdown", "training_length_table"]
+__all__ = ["Claim", "all_claims", "claims_table", "sensitivity_table", "summary_table",
+           "tally", "thresholds_table", "to_html", "to_markdown", "training_length_table"]
 
 
 def all_claims(results: dict[str, Any], sensitivity: bool = True) -> list[Claim]:
@@ -151,6 +151,14 @@ def claims_table(claims: list[Claim]) -> Block:
                   "thresholds varied"],
                  [[c.section, c.claim, c.criterion, c.measured, c.verdict, c.robustness()]
                   for c in claims])
+
+
+def summary_table(claims: list[Claim]) -> Block:
+    """The claims table in short: each claim, the first clause of what was measured (the
+    per-seed evidence), the verdict and whether it is fragile."""
+    return table(["paper claim", "measured (per seed)", "holds", "thresholds varied"],
+                 [[f"{c.section}: {c.claim}", c.measured.split("; ")[0], c.verdict,
+                   c.robustness().split(":")[0]] for c in claims])
 
 
 def thresholds_table() -> Block:

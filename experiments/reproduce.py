@@ -197,7 +197,7 @@ def reproduce(cfg: Config, out: Path, full: bool = False, workers: int | None = 
             save_toml(c, d / "config.toml")
         s1 = E1.run(c1, d1, seeds=z1["seeds"], workers=workers, resume=True, backend=backend,
                     address=address, progress=False)
-        s1["extra"] = exp1_extras(c1, d1, z1["seeds"])  # every seed's replays
+        s1["extra"] = exp1_extras(c1, d1, z1["seeds"], workers)  # every seed's replays
         (d1 / "summary.json").write_text(json.dumps(s1, indent=2) + "\n")
         steps.update(1)
         s2 = E2.analyse(c2, d2, p2)
@@ -267,6 +267,9 @@ def report_blocks(results: dict[str, Any], claims: list[R.Claim],
                f"column says whether the verdict survives every value of each threshold's "
                f"range (tables below); \"fragile\" names the values at which it changes."),
         R.claims_table(claims),
+        R.heading("Summary"),
+        R.para(f"The claims table in short ({counts}); the README quotes it."),
+        R.summary_table(claims),
         R.heading("Thresholds"),
         R.para("Every free constant a verdict compares with, its default and the range tried "
                "(one constant at a time, the others at their defaults)."),
@@ -328,17 +331,24 @@ def report_blocks(results: dict[str, Any], claims: list[R.Claim],
             "all units of the three experiments run as one batch, then each experiment is "
             "analysed from the saved runs. `--resume` skips finished units and gives this "
             "same report.",
-            "Experiment 1's Fig. 3 and the stride claim use seed 0's weights and the start of "
-            "its first trial; Fig. 4 uses seed 0's weights from four starts across 6-7 S.",
+            "Experiment 1's figures draw seed 0: Fig. 3 from the start of its first trial, "
+            "Fig. 4 from four starts across 6-7 S. Their claims are graded on every seed, each "
+            "replayed the same way with its own learned weights (learning off).",
             "Experiment 2 records with learning off, so the recorded gait is the trained one "
             "and not a moving target; the premise row of the claims table says whether "
             "training had converged. Footfalls are quantised to 0.1 S before binning, as the "
             "paper measured them; the baseline is the same protocol with the learning rate "
             "at 0 (w = 0).",
-            "Experiment 3's weights are those after the last training trial. The zero-area "
-            "criterion (thresholds above) is ours: the paper names the areas but no test.",
+            "Experiment 3's weights are those after the last training trial; earlier "
+            "snapshots (weights-at-NNNN.npy in each run) give the training-length table. The "
+            "zero-area criterion (thresholds above) is ours: the paper names the areas but no "
+            "test.",
             "Verdicts: yes / partly / no against the stated criterion; n/a where the data "
-            "cannot decide (e.g. a run shorter than the trial count the claim names).",
+            "cannot decide (e.g. a run shorter than the trial count the claim names). A claim "
+            "about every run is judged seed by seed (one contradicting seed is evidence "
+            "against it), never on a median. Sensitivity varies one threshold at a time over "
+            "its stated range, the others at their defaults; a verdict that changes anywhere "
+            "in a range is fragile.",
         ]),
         R.heading("Configuration"),
         R.para("The base configuration; each experiment sets `trial.scale`, `run.trials` and "

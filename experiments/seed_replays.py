@@ -9,6 +9,7 @@ walk-on past the obstacle for the relaxation).
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 from typing import Any
 
@@ -55,13 +56,24 @@ def seed_replay(cfg: Config, run_dir: Path, seed: int) -> dict[str, Any]:
             "fig4": fig4}
 
 
-def exp1_extras(cfg: Config, d: Path, seeds: int) -> dict[str, Any]:
-    """Every seed's error trials and replays (the §4.1 claims), and the pooled error rate."""
+def exp1_extras(cfg: Config, d: Path, seeds: int, workers: int | None = None) -> dict[str, Any]:
+    """Every seed's error trials and replays (the §4.1 claims), and the pooled error rate.
+
+    The replays (ten trials per seed) run on a local process pool of `workers`; each is
+    deterministic, so the result does not depend on how many."""
+    from concurrent.futures import ProcessPoolExecutor
+
     from elegant_mj.experiments import quick_learning as E1
 
     dirs = [d / f"seed-{s:03d}" for s in range(seeds)]
     err = E1.error_matrix(dirs, cfg.run.trials)
     after40 = float(err[:, 40:].mean()) if err.shape[1] > 40 else None
+    n = min(seeds, workers or os.cpu_count() or 1)
+    if n > 1:
+        with ProcessPoolExecutor(max_workers=n) as ex:
+            per_seed = list(ex.map(seed_replay, [cfg] * seeds, dirs, range(seeds)))
+    else:
+        per_seed = [seed_replay(cfg, dd, s) for s, dd in enumerate(dirs)]
     return {"error_rate_after_40": None if after40 is None else round(after40, 6),
             "error_trials": [[int(t) + 1 for t in np.flatnonzero(row)] for row in err],
-            "per_seed": [seed_replay(cfg, dd, s) for s, dd in enumerate(dirs)]}
+            "per_seed": per_seed}
