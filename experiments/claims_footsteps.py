@@ -42,6 +42,8 @@ def converged(results: dict[str, Any], th: Th) -> Claim:
     trials, tail = int(s.get("trials", 0)), th["tail"]
     runs = [e for row in s.get("training_error_trials", []) for e in row]
     late = [any(t > trials - tail for t in e) for e in runs]
+    post = int(s.get("post_trials") or 0)
+    rec = [e / post for row in s.get("post_errors", []) for e in row] if post else []
     v = universal(sum(late), len(late), th) if trials >= tail else "n/a"
     return Claim(
         "§4.2 (premise)", "Footsteps are recorded over 200 trials after learning has converged.",
@@ -50,8 +52,7 @@ def converged(results: dict[str, Any], th: Th) -> Claim:
         "trials run with learning off.",
         f"{share_ci(late)} runs still err in their last {tail} of {trials} training trials; "
         f"{s.get('post_trials')} recorded trials per run, error rate while recording "
-        f"{fmt(float(np.mean(s['post_error_rate'])) if s.get('post_error_rate') else None, 3)}",
-        v)
+        f"{with_ci(rec, 'mean', 3)} (mean over runs [95% CI])", v)
 
 
 def _run_ratios(sd: np.ndarray) -> np.ndarray:
@@ -149,8 +150,7 @@ def sd_falls_with_size(results: dict[str, Any], th: Th) -> Claim:
         f"Spearman correlation of height with the SD averaged over bins and seeds <= "
         f"{th['rho']:g}, its 95% CI (seeds resampled) below 0 (partly: < 0; no: >= 0).",
         f"Spearman {fmt(rho)} [{fmt(lo)}, {fmt(hi)}] (95% CI); per seed replicate (seed k at every "
-        f"height) {share_ci(neg)} <= {th['rho']:g}; mean SD per height "
-        f"{[fmt(x, 3) for x in mean_sd]}", v)
+        f"height) {share_ci(neg)} <= {th['rho']:g}", v)
 
 
 def unadapted_uniform(results: dict[str, Any], th: Th) -> Claim:

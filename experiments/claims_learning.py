@@ -118,15 +118,16 @@ def no_errors_after_100(results: dict[str, Any], th: Th) -> Claim:
 
 def performs_well_after_40(results: dict[str, Any], th: Th) -> Claim:
     trials = int(_s1(results).get("trials", 0))
-    rates = [sum(1 for t in e if t > 40) / (trials - 40) for e in _error_trials(results)] \
-        if trials > 50 else []
+    first = int(th["about_40"])
+    rates = [sum(1 for t in e if t > first) / (trials - first) for e in _error_trials(results)] \
+        if trials > first + 10 else []
     ok = [r <= th["well_rate"] + 1e-12 for r in rates]
     v = typical(sum(ok), len(ok), th) if rates else "n/a"
     return Claim(
         "§4.1, Fig. 5 caption", "The algorithm performs well after about 40 training cycles.",
-        f"Per seed, the share of its trials after trial 40 with a reflex <= {th['well_rate']:g}"
-        f". {typical_words(th)}.",
-        f"{share_ci(ok)} seeds perform well; error rate after trial 40 per seed "
+        f"Per seed, the share of its trials after trial {first} with a reflex <= "
+        f"{th['well_rate']:g}. {typical_words(th)}.",
+        f"{share_ci(ok)} seeds perform well; error rate after trial {first} per seed "
         f"{with_ci(rates, 'mean', 3)} (mean [95% CI]), worst {fmt(max(rates, default=None), 3)}",
         v)
 

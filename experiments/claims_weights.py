@@ -132,9 +132,9 @@ def gone_at_14(results: dict[str, Any], th: Th) -> Claim:
     return Claim(
         "§4.3, Fig. 7C", claim, crit,
         f"{share_ci(gone)} 1.4 seeds have no broad area; broad areas per seed "
-        f"{[z['broad_areas'] for z in zc]}; near-zero cells in windows: 0.6 "
-        f"{np.median(_nz(za)):.1f}, 1.1 {'n/a' if nb is None else f'{nb:.1f}'}, 1.4 "
-        f"{with_ci(_nz(zc), nd=1)}", v)
+        f"{[z['broad_areas'] for z in zc]}; near-zero cells in windows (medians [95% CI]): 0.6 "
+        f"{with_ci(_nz(za), nd=1)}, 1.1 {'n/a' if zb is None else with_ci(_nz(zb), nd=1)}, "
+        f"1.4 {with_ci(_nz(zc), nd=1)}", v)
 
 
 def never_perfect_at_14(results: dict[str, Any], th: Th) -> Claim:

@@ -188,6 +188,7 @@ def analyse(cfg: Config, out: Path, p: dict[str, Any]) -> dict[str, Any]:
         "footfalls_per_bin": counts.sum(axis=1).tolist(),
         "training_errors_last_50": tail_errors.tolist(),
         "training_error_trials": error_trials,
+        "post_errors": post_errors.tolist(),
         "post_error_rate": [round(float(e.sum()) / max(1, seeds * p["post_trials"]), 6)
                             for e in post_errors],
         "post_outcomes": post_outcomes,

@@ -9,7 +9,7 @@ Two shapes of claim recur, and each is graded on seeds, never on a median:
 - *universal* ("no more mistakes", "no perfect solution is found"): yes when no seed
   contradicts it, partly when at most a share `few` of the seeds do, no otherwise;
 - *typical* ("a typical encounter", "performs well"): yes when a share `typical` of the seeds
-  show it, partly when at least half do, no otherwise.
+  show it, partly when a share `partly_share` (half) do, no otherwise.
 """
 
 from __future__ import annotations
@@ -26,11 +26,14 @@ VERDICTS = ("yes", "partly", "no")
 
 # name: (default, range tried, what it is). Every number a verdict compares with is here.
 THRESHOLDS: dict[str, tuple[float, tuple[float, ...], str]] = {
-    "typical": (0.75, (0.6, 0.67, 0.75, 0.8, 0.9),
+    "typical": (0.75, (0.67, 0.75, 0.8, 0.9),
                 "share of seeds that makes a behaviour typical"),
+    "partly_share": (0.5, (0.4, 0.5, 0.6),
+                     "share of seeds below which a claim about typical behaviour is no"),
     "few": (0.1, (0.05, 0.1, 0.15, 0.2),
             "largest share of seeds contradicting a claim about every run that is still partly"),
     "about_100": (110, (100, 105, 110, 115, 120, 125), "'about 100 trials', as a last trial"),
+    "about_40": (40, (30, 40, 50), "'about 40 training cycles', as a first trial judged"),
     "well_rate": (0.05, (0.03, 0.05, 0.08, 0.1), "error rate that is 'performing well'"),
     "few_errors": (15, (10, 12, 15, 18, 20), "errors per seed that are 'remarkably few'"),
     "short_stride": (0.95, (0.9, 0.93, 0.95, 0.97), "a stride below this (S) is 'reduced'"),
@@ -129,7 +132,7 @@ def typical(ok: int, n: int, th: Th) -> str:
     share = ok / n
     if share >= th["typical"] - 1e-12:
         return "yes"
-    return "partly" if share >= 0.5 else "no"
+    return "partly" if share >= th["partly_share"] - 1e-12 else "no"
 
 
 def universal_words(th: Th) -> str:
@@ -138,7 +141,8 @@ def universal_words(th: Th) -> str:
 
 
 def typical_words(th: Th) -> str:
-    return f"yes: >= {th['typical']:g} of the seeds; partly: >= half; no: fewer"
+    return (f"yes: >= {th['typical']:g} of the seeds; partly: >= {th['partly_share']:g}; no: "
+            f"fewer")
 
 
 # ---- 95% bootstrap confidence intervals over seeds ---------------------------------------

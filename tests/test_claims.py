@@ -83,9 +83,12 @@ def test_fig3_and_fig4_claims_use_every_seed():
     seeds = [[1]] * 8
     good = [_replay() for _ in range(8)]
     _assert_row(_exp1(seeds, good), "The gait adapts successfully", "yes", fragile=False)
-    # Half the seeds still hit the obstacle after learning: partly; fewer than half: no.
+    # Half the seeds still hit the obstacle after learning: partly, and no if "partly" needs
+    # more than half; fewer than half: no.
     half = good[:4] + [_replay(after=2, outcome="failed")] * 4
-    _assert_row(_exp1(seeds, half), "The gait adapts successfully", "partly", fragile=False)
+    robust = _assert_row(_exp1(seeds, half), "The gait adapts successfully", "partly",
+                         fragile=True)
+    assert robust == "fragile: partly_share 0.6: no"
     most = good[:2] + [_replay(after=1)] * 6
     _assert_row(_exp1(seeds, most), "The gait adapts successfully", "no", fragile=False)
     # bl is altered but never relaxes: partly (one of the claim's two parts holds).
