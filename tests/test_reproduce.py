@@ -68,7 +68,7 @@ def test_process_reproduce_writes_the_report(process_run):
     # One table row per claim, with the verdict that results.json holds.
     claims = results["claims"]
     assert len(claims) >= 12
-    table = md.split("## Claims table")[1].split("## Thresholds")[0]
+    table = md.split("## Claims table")[1].split("## Summary")[0]
     assert "## Sensitivity" in md and "## Experiment 3 against training length" in md
     for c in claims:
         assert c["verdict"] in ("yes", "partly", "no", "n/a")
