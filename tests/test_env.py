@@ -3,9 +3,11 @@ driving it exactly as the batch runner does."""
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import hashlib
 import os
+import pickle
 import subprocess
 import sys
 import textwrap
@@ -18,10 +20,8 @@ from dm_control.rl import control
 from dm_env import specs, test_utils
 
 from elegant_mj import env as E
-from elegant_mj.bench.env_path import bench_env_path
 from elegant_mj.config import Config
 from elegant_mj.errors import ConfigError
-from elegant_mj.sim import sensing as S
 from elegant_mj.sim.calibration import calibrate
 from elegant_mj.sim.runner import learn
 from elegant_mj.sim.trial import d0_for_trial
@@ -58,8 +58,14 @@ def test_specs():
     ts = env.reset()
     assert tuple(ts.observation) == E.OBSERVATION_KEYS
     for key, spec in obs_spec.items():
+        assert isinstance(spec, specs.BoundedArray)
         assert spec.shape == (1,) and spec.dtype == np.float64
+        assert np.all(np.isfinite(spec.minimum)) and np.all(np.isfinite(spec.maximum))
         spec.validate(ts.observation[key])
+    # The physical bounds: the hip's joint range (+ its soft-limit margin), the activation range.
+    assert (obs_spec["hip_angle"].minimum[0], obs_spec["hip_angle"].maximum[0]) == \
+        pytest.approx((-0.1, 1.4))
+    assert (obs_spec["flex"].minimum[0], obs_spec["flex"].maximum[0]) == (0.0, 20.0)
     assert env.reward_spec().shape == () and env.discount_spec().shape == ()
     assert env.control_timestep() == pytest.approx(Config().model.timestep)
 
@@ -132,30 +138,6 @@ def test_elegant_policy_matches_the_batch_runner_with_range_noise(cfg, calibrati
     _assert_env_matches_batch(noisy, calibration, 2)
 
 
-def test_reward_is_the_documented_sum(calibration):
-    w = E.RewardWeights(progress=1.0, reflex=0.5, contact=0.1, clear=2.0, fail=1.0)
-    env = E.load(seed=0, calibration=calibration, reward=w)
-    policy = E.elegant_policy(env)
-    ts = env.reset()
-    dist0 = env.task.ts[S.TS_DIST]
-    total, force_s, reflexes = 0.0, 0.0, 0
-    dt = env.physics.timestep()
-    while not ts.last():
-        ts = env.step(policy.act(ts.observation))
-        total += ts.reward
-        force_s += ts.observation["obstacle_force"][0] * dt
-        reflexes += ts.observation["reflex"][0] > 0
-    task = env.task
-    travel_m = (dist0 - task.ts[S.TS_DIST]) * env.physics.stride_m
-    cleared = task.outcome == "cleared"
-    if cleared:
-        assert travel_m > task.d0 * env.physics.stride_m  # the obstacle went past the foot
-    expected = (travel_m - 0.5 * reflexes - 0.1 * force_s + (2.0 if cleared else 0.0)
-                - (1.0 if task.outcome == "failed" else 0.0))
-    assert total == pytest.approx(expected, rel=1e-9)
-    assert task.episode_return == pytest.approx(total, rel=1e-12)
-
-
 def _observation_digest(seed: int, steps: int) -> str:
     env = _short_env(seed=seed)
     rng = np.random.default_rng(42)
@@ -199,7 +181,12 @@ def test_same_observations_in_a_fresh_process():
     ({"overrides": "trial.scale=1"}, "overrides"),
     ({"overrides": ["controller.nope=1"]}, "controller.nope"),
     ({"reward": {"progres": 1.0}}, "progres"),
-    ({"reward": {"clear": -1.0}}, "clear"),
+    ({"reward": {"clear": -1.0}}, "reward_clear"),
+    ({"reward": [1.0]}, "reward must be a mapping"),
+    ({"random": -3}, "random"),
+    ({"random": 1.5}, "random"),
+    ({"task_kwargs": {"seed": 1}}, "task_kwargs"),
+    ({"task_kwargs": {"random": 1}, "random": 2}, "not both"),
     ({"flat_observation": "yes"}, "flat_observation"),
     ({"first_episode": -2}, "first_episode"),
     ({"calibration": "cached"}, "calibration"),
@@ -227,13 +214,6 @@ def test_options_do_not_change_the_callers_config(calibration):
     assert ts.observation[control.FLAT_OBSERVATION_KEY].shape == (len(E.OBSERVATION_KEYS),)
 
 
-def test_bench_env_path_reports_a_rate(cfg, calibration):
-    run = bench_env_path(cfg, calibration, steps=2000)
-    rate = run()
-    assert rate > 0 and np.isfinite(rate)
-    assert run() > 0  # episodes continue across calls
-
-
 def test_policy_is_a_timestep_callable(calibration):
     env = E.load(calibration=calibration)
     policy = E.elegant_policy(env, learn=False)
@@ -243,10 +223,45 @@ def test_policy_is_a_timestep_callable(calibration):
     env.action_spec().validate(action)
 
 
-def test_bench_reports_the_env_path_next_to_the_closed_loop(cfg):
-    from elegant_mj.bench.main import run_bench
+def test_task_random_draws_the_starts():
+    """dm_control's task_kwargs={"random": seed or RandomState}: Task.random draws d0."""
+    cal = calibrate(Config())
 
-    res = run_bench(cfg, repeats=1, trials=1)
-    assert res["env_steps_per_s"] > 0
-    assert 0.0 < res["env_ratio_to_bare"] < 10.0
-    assert res["closed_loop_steps_per_s"] > 0
+    def starts(**kw) -> list[float]:
+        env = E.load(overrides=["trial.timeout_cycles=1"], calibration=cal, **kw)
+        out = []
+        for _ in range(3):
+            env.reset()
+            out.append(env.task.d0)
+        return out
+
+    a = starts(task_kwargs={"random": 5})
+    assert a == starts(random=5) == starts(task_kwargs={"random": np.random.RandomState(5)})
+    assert a == list(np.random.RandomState(5).uniform(6.0, 7.0, 3))  # U[d0_min, d0_max]
+    assert a != starts(task_kwargs={"random": 99})
+    env = E.load(task_kwargs={"random": 5}, calibration=cal)
+    assert isinstance(env.task.random, np.random.RandomState)
+    # Without a random, episode k starts where trial k of the batch runner does.
+    assert starts(seed=4) == [d0_for_trial(Config(), 4, k) for k in range(3)]
+
+
+def _step_digest(env: control.Environment, steps: int) -> str:
+    rng = np.random.default_rng(7)
+    h = hashlib.sha256()
+    for _ in range(steps):
+        ts = env.step(rng.uniform(0.0, 1.5, 1))
+        for v in ts.observation.values():
+            h.update(v.tobytes())
+        h.update(np.float64(ts.reward or 0.0).tobytes())
+    return h.hexdigest()
+
+
+@pytest.mark.parametrize("how", ["deepcopy", "pickle"])
+def test_copies_continue_exactly_like_the_original(how):
+    env = _short_env(random=3)
+    env.reset()
+    _step_digest(env, 150)  # mid-episode, foot in swing: the copy must carry that state
+    twin = copy.deepcopy(env) if how == "deepcopy" else pickle.loads(pickle.dumps(env))
+    assert twin.physics is not env.physics
+    assert twin.physics.muscle_id == env.physics.muscle_id
+    assert _step_digest(twin, 600) == _step_digest(env, 600)  # crosses an episode end

@@ -16,7 +16,9 @@ import pytest
 
 from elegant_mj import env as E
 from elegant_mj.cli import main
-from elegant_mj.cli import rollout as R
+from elegant_mj.cli import rollout_loop as R
+from elegant_mj.cli import rollout_mcap as RM
+from elegant_mj.cli import rollout_video as RV
 from elegant_mj.config import Config
 from elegant_mj.errors import ConfigError
 from elegant_mj.sim.trial import d0_for_trial
@@ -36,7 +38,7 @@ def _records(out: Path) -> list[dict]:
     return [json.loads(ln) for ln in (out / "rollouts.jsonl").read_text().splitlines()]
 
 
-def test_cpg_rollout_writes_one_line_per_episode(tmp_path, capsys):
+def test_cpg_rollout_writes_one_line_per_episode(tmp_path, capsys, calibration):
     out = tmp_path / "cpg"
     code = main(["rollout", "--policy", "cpg", "--episodes", "2", "--seed", "3", "--scale",
                  "0.8", "--out", str(out), *SHORT])
@@ -45,8 +47,13 @@ def test_cpg_rollout_writes_one_line_per_episode(tmp_path, capsys):
     assert [r["episode"] for r in recs] == [0, 1]
     for r in recs:
         assert r["policy"] == "cpg" and r["outcome"] == "timeout" and r["discount"] == 1.0
-        assert r["steps"] == 1000 and r["return"] > 0.0  # the belt moved in swing
-        assert {"d0", "reflexes", "footfalls", "error", "sim_time_s"} <= set(r)
+        assert r["steps"] == 1000 and {"d0", "reflexes", "footfalls", "error",
+                                        "sim_time_s"} <= set(r)
+        # Each landed step is paid its length: about one calibrated stride per footfall.
+        terms = r["reward_terms"]
+        assert len(r["footfalls"]) == 2
+        assert terms["progress"] == pytest.approx(2 * calibration.stride_m, rel=0.05)
+        assert terms["time"] == pytest.approx(-0.02 * 2.0)  # 2 s at 0.02 per second
     assert recs[0]["d0"] == d0_for_trial(Config(), 3, 0)
     assert np.array_equal(np.load(out / "weights.npy"), np.zeros(40))  # cpg never learns
     assert "scale = 0.8" in (out / "config.toml").read_text()
@@ -124,7 +131,7 @@ def test_corrupt_weights_file(tmp_path, capsys):
     _one_line_error(capsys, code, "not a valid .npy")
 
 
-def test_mcap_uses_the_logger(tmp_path, capsys):
+def test_mcap_logs_each_episode(tmp_path, capsys):
     out = tmp_path / "m"
     code = main(["rollout", "--policy", "cpg", "--episodes", "2", "--mcap", "--out", str(out),
                  *SHORT])
@@ -153,7 +160,7 @@ def _frames(path: Path) -> list[np.ndarray]:
 def test_video_renders_real_frames(tmp_path, calibration):
     """0.3 s of simulation with random Lift: 9 frames at 29.4 fps, read back from the mp4."""
     env = E.load(calibration=calibration)
-    video = R.VideoRecorder(env, tmp_path / "clip.mp4")
+    video = RV.VideoRecorder(env, tmp_path / "clip.mp4")
     try:
         R.rollout(env, R.RandomPolicy(env, 0), 1, video=video, step_limit=150)
     finally:
@@ -161,7 +168,7 @@ def test_video_renders_real_frames(tmp_path, calibration):
     assert video.every == 17 and video.fps == pytest.approx(29.41, abs=0.01)
     frames = _frames(tmp_path / "clip.mp4")
     assert len(frames) == video.frames == 9
-    assert frames[0].shape == (*R.VIDEO_SIZE, 3)
+    assert frames[0].shape == (*RV.VIDEO_SIZE, 3)
     assert all(f.max() > 100 for f in frames)  # lit geometry, not a black buffer
     assert np.abs(frames[-1].astype(int) - frames[0].astype(int)).max() > 50  # the leg moved
 
@@ -181,7 +188,7 @@ def test_video_with_osmesa_in_a_fresh_process(tmp_path):
         from elegant_mj import env as E
         from elegant_mj.cli import rollout as R
         env = E.load()
-        video = R.VideoRecorder(env, {path!r})
+        video = RV.VideoRecorder(env, {path!r})
         R.rollout(env, R.RandomPolicy(env, 0), 1, video=video, step_limit=40)
         video.close()
         env.physics.free()
@@ -199,7 +206,7 @@ def test_video_with_osmesa_in_a_fresh_process(tmp_path):
 def test_video_recorder_refuses_other_suffixes(calibration):
     env = E.load(calibration=calibration)
     with pytest.raises(ConfigError, match="mp4"):
-        R.VideoRecorder(env, "clip.gif")
+        RV.VideoRecorder(env, "clip.gif")
 
 
 def test_frames_for_mcap_match_the_batch_loop(cfg, params, calibration):
@@ -210,7 +217,7 @@ def test_frames_for_mcap_match_the_batch_loop(cfg, params, calibration):
     res = runner.run(d0_for_trial(cfg, 0, 0))
     env = E.load(calibration=calibration)
     policy = E.elegant_policy(env)
-    frames = R.FrameRecorder(env, policy, 10, E.max_steps(cfg))
+    frames = RM.FrameRecorder(env, policy, 10, E.max_steps(cfg))
     rec = R.rollout(env, policy, 1, frames=frames)[0]
     got = frames.result(rec)
     assert got.physics_steps == res.physics_steps and got.reflexes == res.reflexes

@@ -6,7 +6,9 @@
   reported too (`bare_constant_ctrl_*`);
 - closed loop: whole learning trials (physics, sensing, reflexes, controller and learning;
   logging off), the controller stepped every physics step;
-- env: the dm_control environment driven by `ElegantStepper`, if available;
+- env: the dm_control environment driven by `ElegantStepper`;
+- gym / gym_async2: the Gymnasium environment at its default control timestep (0.01 s), alone
+  and in an `AsyncVectorEnv` of 2 (bench/env_path.py);
 - logging: closed loop with MCAP logging at the default rate, if available.
 Repeats are interleaved and the median of each is reported, so that load from other processes
 affects all of them alike.
@@ -99,6 +101,8 @@ def run_bench(cfg: Config | None = None, repeats: int = 5, trials: int = 10) -> 
         closed.append(_closed(TrialRunner(cfg, params_for(cfg, cal)), trials, 0))
         for name, fn in extras.items():
             extra.setdefault(name, []).append(fn())
+    for fn in extras.values():
+        getattr(fn, "close", lambda: None)()  # worker processes of the vector env
     b = statistics.median(bare)
     c = statistics.median(closed)
     out: dict[str, Any] = {
@@ -126,10 +130,13 @@ def run_bench(cfg: Config | None = None, repeats: int = 5, trials: int = 10) -> 
 
 
 def _extra_paths(cfg: Config, cal: Any, trials: int) -> dict[str, Any]:
-    from elegant_mj.bench.env_path import bench_env_path
+    from elegant_mj.bench.env_path import bench_async_path, bench_env_path, bench_gym_path
     from elegant_mj.bench.logging_path import bench_logging_paths
 
-    paths: dict[str, Any] = {"env": bench_env_path(cfg, cal)}
+    # env: dm_control, one physics step per action; gym: Gymnasium at env.control_timestep;
+    # gym_async2: AsyncVectorEnv of 2 (physics steps summed over both).
+    paths: dict[str, Any] = {"env": bench_env_path(cfg, cal), "gym": bench_gym_path(cfg, cal),
+                             "gym_async2": bench_async_path(cfg, cal)}
     paths.update(bench_logging_paths(cfg, cal, trials=trials))
     return paths
 

@@ -174,6 +174,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--mcap", action="store_true")
     _config_args(p)
 
+    p = sub.add_parser("compare", help="BLN, CMA-ES and PPO learning the same task")
+    p.add_argument("--learners", default="bln,cmaes,ppo",
+                   help="comma-separated subset of bln, cmaes, ppo (default: all three)")
+    p.add_argument("--seeds", type=_int, help="runs per learner, seeds 0..K-1 (default 3)")
+    p.add_argument("--budget-trials", type=_int, help="trials (episodes) per run (default 500)")
+    p.add_argument("--scale", type=_float, help="obstacle scale (sets trial.scale)")
+    p.add_argument("--out", metavar="DIR", required=True,
+                   help="results, config, curves.png and REPORT.md; rerun to resume")
+    p.add_argument("--quick", action="store_true",
+                   help="1 seed and 150 trials unless given: a few minutes on 2 cores")
+    _config_args(p)
+
     p = sub.add_parser("log", help="MCAP log utilities")
     lsub = p.add_subparsers(dest="log_command", required=True, parser_class=_Parser)
     i = lsub.add_parser("info", help="topics, counts, time range, trials and reflexes")
@@ -295,6 +307,12 @@ def _cmd_rollout(args: argparse.Namespace) -> None:
     rollout_command(cfg, args)
 
 
+def _cmd_compare(args: argparse.Namespace) -> None:
+    from elegant_mj.cli.compare import compare_command
+
+    compare_command(_resolve(args, **{"trial.scale": args.scale}), args)
+
+
 def _cmd_log(args: argparse.Namespace) -> None:
     from elegant_mj.logs.info import print_info
     from elegant_mj.logs.recover import recover
@@ -307,7 +325,8 @@ def _cmd_log(args: argparse.Namespace) -> None:
 
 COMMANDS = {"learn": _cmd_learn, "experiment": _cmd_experiment, "reproduce": _cmd_reproduce,
             "study": _cmd_study,
-            "model": _cmd_model, "bench": _cmd_bench, "rollout": _cmd_rollout, "log": _cmd_log}
+            "model": _cmd_model, "bench": _cmd_bench, "rollout": _cmd_rollout, "log": _cmd_log,
+            "compare": _cmd_compare}
 
 
 def _quiet_mujoco_warnings() -> None:

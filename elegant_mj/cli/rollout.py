@@ -1,14 +1,15 @@
 """Headless rollouts through the dm_control environment: `elegant-mj rollout`.
 
-Policies:
+Policies (`rollout_loop`):
 - `elegant`: the learning `ElegantStepper` (CPG + BLN), optionally from `--weights`;
 - `cpg`: the same controller with zero weights and learning off: the plain CPG gait;
 - `random`: uniform random Lift in the action spec, from a generator seeded by `--seed`.
 
 Outputs in `--out DIR`: `rollouts.jsonl` (one line per episode, flushed as it ends: return,
-outcome, steps, reflexes, footfalls), `config.toml`, and `weights.npy` for the controller
-policies. `--video FILE.mp4` renders the side camera offscreen at about 30 frames per simulated
-second. `--mcap` writes `DIR/log.mcap` through `elegant_mj.logs.run_logger`.
+its reward terms, outcome, steps, reflexes, footfalls), `config.toml`, and `weights.npy` for
+the controller policies. `--video FILE.mp4` renders the side camera offscreen at about 30
+frames per simulated second (`rollout_video`). `--mcap` writes `DIR/log.mcap`
+(`rollout_mcap`).
 """
 
 from __future__ import annotations
@@ -16,211 +17,17 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
-import os
-from collections.abc import Callable, Mapping
+from collections.abc import Callable
 from pathlib import Path
-from typing import IO, Any, Protocol
+from typing import IO, Any
 
-import numpy as np
-from dm_control.rl import control
-
+from elegant_mj.cli.rollout_loop import POLICIES, Policy, make_policy, rollout
+from elegant_mj.cli.rollout_mcap import FrameRecorder, log_episode, mcap_logger
+from elegant_mj.cli.rollout_video import VideoRecorder
 from elegant_mj.config import Config, save_toml
-from elegant_mj.env import ElegantSteppingTask, StepperPolicy, elegant_policy, load, max_steps
-from elegant_mj.errors import ConfigError, SimulationError
-from elegant_mj.sim import kernel as K
+from elegant_mj.env import load, max_steps
+from elegant_mj.errors import ConfigError
 from elegant_mj.sim.runner import load_weights, save_weights
-from elegant_mj.sim.trial import TrialResult
-
-POLICIES = ("elegant", "cpg", "random")
-VIDEO_FPS = 30.0
-VIDEO_SIZE = (360, 640)
-"""(height, width) of video frames; both multiples of 8, within the model's offscreen buffer."""
-VIDEO_CAMERA = "side"
-
-
-class Policy(Protocol):
-    def act(self, observation: Mapping[str, Any]) -> np.ndarray: ...
-
-
-class RandomPolicy:
-    """Uniform random actions within the action spec, from a seeded generator."""
-
-    def __init__(self, env: control.Environment, seed: int = 0) -> None:
-        spec = env.action_spec()
-        self.low = np.broadcast_to(spec.minimum, spec.shape).astype(np.float64)
-        self.high = np.broadcast_to(spec.maximum, spec.shape).astype(np.float64)
-        # A stream of its own, so that it never shares draws with the start distances.
-        self.rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0xAC7]))
-
-    def act(self, observation: Mapping[str, Any]) -> np.ndarray:
-        return self.rng.uniform(self.low, self.high)
-
-
-def make_policy(kind: str, env: control.Environment, weights: np.ndarray | None = None,
-                seed: int = 0) -> Policy:
-    """One of POLICIES for `env`. `weights` only apply to `elegant`."""
-    if kind == "elegant":
-        return elegant_policy(env, weights=weights)
-    if weights is not None:
-        raise ConfigError(f"--weights applies to the elegant policy, not to {kind!r}")
-    if kind == "cpg":
-        return elegant_policy(env, weights=None, learn=False)
-    if kind == "random":
-        return RandomPolicy(env, seed)
-    raise ConfigError(f"unknown policy {kind!r} (choose from {', '.join(POLICIES)})")
-
-
-# ---- video ---------------------------------------------------------------------------------------
-class VideoRecorder:
-    """Offscreen frames of the side camera every k physics steps, written as mp4 (H.264).
-
-    k = round(1 / (30 fps * dt)); the file's frame rate is 1 / (k dt), so it plays in real time.
-    """
-
-    def __init__(self, env: control.Environment, path: str | Path) -> None:
-        self.path = Path(path)
-        if self.path.suffix.lower() != ".mp4":
-            raise ConfigError(f"--video expects a .mp4 file name, got {str(path)!r}")
-        try:
-            import imageio.v2 as imageio
-        except ImportError:
-            raise ConfigError("--video needs imageio and imageio-ffmpeg "
-                              "(pip install 'elegant-mj[video]')") from None
-        self.physics = env.physics
-        dt = self.physics.timestep()
-        self.every = max(1, round(1.0 / (VIDEO_FPS * dt)))
-        self.fps = 1.0 / (self.every * dt)
-        self.frames = 0
-        self._render()  # fail before the file exists if rendering is unavailable
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        try:
-            # macro_block_size 8: 640 x 360 goes in as is instead of being resized to 368.
-            self._writer = imageio.get_writer(str(self.path), fps=self.fps, codec="libx264",
-                                              macro_block_size=8, quality=7)
-        except (ImportError, RuntimeError, OSError) as exc:
-            raise ConfigError(f"cannot write video {self.path}: {exc}") from None
-
-    def _render(self) -> np.ndarray:
-        h, w = VIDEO_SIZE
-        try:
-            return self.physics.render(height=h, width=w, camera_id=VIDEO_CAMERA)
-        except Exception as exc:  # the GL stack raises many kinds; all mean "cannot render"
-            backend = os.environ.get("MUJOCO_GL", "")
-            raise ConfigError(
-                f"offscreen rendering failed with MUJOCO_GL={backend} ({exc}); install the "
-                "packages in .ci/apt-packages.txt, or try MUJOCO_GL=osmesa") from None
-
-    def capture(self, step: int) -> None:
-        """Call after reset (step 0) and after every physics step of the episode."""
-        if step % self.every:
-            return
-        self._writer.append_data(self._render())
-        self.frames += 1
-
-    def close(self) -> None:
-        self._writer.close()
-
-
-# ---- MCAP ----------------------------------------------------------------------------------------
-def mcap_logger(env: control.Environment, out: Path | None) -> Any:
-    """`run_logger` writing DIR/log.mcap."""
-    from elegant_mj.logs.run_logger import run_logger as make
-
-    if out is None:
-        raise ConfigError("--mcap needs --out DIR (the log is written to DIR/log.mcap)")
-    task: ElegantSteppingTask = env.task
-    # resume=False: rollouts.jsonl is rewritten, so the log starts afresh too.
-    return make(task.cfg, out / "log.mcap", calibration=task.calibration, seed=task.seed,
-                source="rollout", resume=False)
-
-
-def log_episode(logger: Any, record: dict[str, Any], frames: FrameRecorder,
-                weights: np.ndarray | None) -> None:
-    """One episode into the MCAP log, through `episode()` if the logger has it."""
-    episode = getattr(logger, "episode", None)
-    index = record["episode"] + 1  # 1-based, like the trials of `learn`
-    if callable(episode):
-        episode(index, frames.frames[:frames.n].copy(), reflexes=record["reflexes"],
-                weights=weights, summary=record, duration_s=record["sim_time_s"],
-                kind="episode")
-    else:
-        logger.trial(index, frames.result(record), weights)
-
-
-class FrameRecorder:
-    """Frames in the batch loop's layout (`kernel.FIELD_NAMES`), every `log_every` steps, so
-    that a rollout can be logged like a learning trial. Controller fields are filled when the
-    policy is the built-in controller, and are 0 otherwise."""
-
-    def __init__(self, env: control.Environment, policy: Policy, log_every: int,
-                 max_frames: int) -> None:
-        self.physics = env.physics
-        self.task: ElegantSteppingTask = env.task
-        self.state = policy.stepper.s if isinstance(policy, StepperPolicy) else None
-        self.log_every = max(1, int(log_every))
-        self.frames = np.zeros((max_frames // self.log_every + 2, K.N_FIELDS))
-        self.n = 0
-
-    def start(self) -> None:
-        self.n = 0
-
-    def record(self, step: int, lift: float) -> None:
-        if step % self.log_every or self.n >= self.frames.shape[0]:
-            return
-        ph, f = self.physics, self.frames[self.n]
-        K.write_frame(f, ph.sd, ph.act, ph.data.qpos, ph.idx, self.task.ts, ph.knee_qpos, lift)
-        if self.state is not None:
-            K.write_controller_fields(f, self.state)
-        self.n += 1
-
-    def result(self, record: dict[str, Any]) -> TrialResult:
-        return TrialResult(d0=record["d0"], outcome=record["outcome"],
-                           footfalls=record["footfalls"], reflexes=record["reflexes"], bl=[],
-                           dbl=[], physics_steps=record["steps"],
-                           frames=self.frames[:self.n].copy())
-
-
-# ---- rollouts ------------------------------------------------------------------------------------
-def run_episode(env: control.Environment, policy: Policy, video: VideoRecorder | None = None,
-                frames: FrameRecorder | None = None,
-                step_limit: int | None = None) -> dict[str, Any]:
-    """One episode from `env.reset()` to LAST (or `step_limit` steps, outcome "running")."""
-    ts = env.reset()
-    if frames is not None:
-        frames.start()
-    step = 0
-    if video is not None:
-        video.capture(step)
-    while not ts.last() and (step_limit is None or step < step_limit):
-        action = policy.act(ts.observation)
-        ts = env.step(action)
-        step += 1
-        if video is not None:
-            video.capture(step)
-        if frames is not None:
-            frames.record(step, float(np.asarray(action).reshape(-1)[0]))
-    record = env.task.episode_record()
-    record["discount"] = None if not ts.last() else float(ts.discount)
-    return record
-
-
-def rollout(env: control.Environment, policy: Policy, episodes: int,
-            on_episode: Callable[[dict[str, Any]], None] | None = None,
-            video: VideoRecorder | None = None, frames: FrameRecorder | None = None,
-            step_limit: int | None = None) -> list[dict[str, Any]]:
-    """`episodes` episodes in sequence; `on_episode(record)` after each."""
-    records = []
-    for _ in range(episodes):
-        try:
-            rec = run_episode(env, policy, video=video, frames=frames, step_limit=step_limit)
-        except control.PhysicsError as exc:
-            task: ElegantSteppingTask = env.task
-            raise SimulationError(f"physics diverged in episode {task.episode} "
-                                  f"(d0 = {task.d0:.3f} S): {exc}") from None
-        records.append(rec)
-        if on_episode is not None:
-            on_episode(rec)
-    return records
 
 
 def summary_line(records: list[dict[str, Any]], policy: str, out: Path | None) -> str:

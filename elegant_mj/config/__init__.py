@@ -20,9 +20,11 @@ from elegant_mj.config.io import (
 )
 from elegant_mj.config.presets import PRESETS, paper_preset
 from elegant_mj.config.schema import (
+    CompareConfig,
     Config,
     ControllerConfig,
     CourseConfig,
+    EnvConfig,
     LogConfig,
     ModelConfig,
     RunConfig,
@@ -33,9 +35,11 @@ from elegant_mj.errors import ConfigError
 
 __all__ = [
     "PRESETS",
+    "CompareConfig",
     "Config",
     "ControllerConfig",
     "CourseConfig",
+    "EnvConfig",
     "LogConfig",
     "ModelConfig",
     "RunConfig",

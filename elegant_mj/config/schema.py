@@ -173,6 +173,59 @@ class LogConfig:
 
 
 @dataclass
+class EnvConfig:
+    """The RL task of `elegant_mj.env` (docs/ENV.md): control timestep, swing limits and the
+    weights of the reward terms. The batch runner and `learn` do not read this section."""
+
+    control_timestep: float = 0.01
+    """Seconds per action of the Gymnasium environment (the paper's dt = 0.01 s); a multiple
+    of model.timestep. The dm_control environment always acts every physics step."""
+    swing_free_cycles: float = 0.5
+    """Unsupported time (foot off the belt and leg off the obstacle) longer than this, in CPG
+    cycles, costs `reward_overswing` per second. The built-in controller is unsupported at
+    most 0.42 cycles (600 learning trials at scales 0.6-1.5), so its gait never pays it."""
+    fall_cycles: float = 1.0
+    """Unsupported this long, in cycles, ends the episode as "fell": a real leg cannot hold
+    its body up with the foot in the air."""
+    reward_progress: float = 1.0
+    """Per metre of belt travel, paid when the foot touches down (a step counts when it lands)."""
+    reward_touch: float = 0.25
+    """Cost per obstacle touch (each reflex event, pp or pe: the paper's error)."""
+    reward_contact: float = 0.1
+    """Cost per newton-second of foot and shank force on the obstacle."""
+    reward_clear: float = 1.0
+    """Paid once, on the touchdown beyond the obstacle's far face."""
+    reward_fail: float = 1.0
+    """Cost once, when the leg stalls against the obstacle (trial.stall_cycles)."""
+    reward_fall: float = 1.0
+    """Cost once, when the episode ends as "fell" (fall_cycles)."""
+    reward_overswing: float = 0.5
+    """Cost per second of continuous swing beyond swing_free_cycles."""
+    reward_time: float = 0.02
+    """Cost per simulated second: of two ways to clear, the quicker one pays more."""
+
+
+@dataclass
+class CompareConfig:
+    """`elegant-mj compare`: learners on the same task (docs/ENV.md, "Learners compared")."""
+
+    window: int = 50
+    """Trials in the sliding window of the error rate."""
+    max_error_rate: float = 0.05
+    """A learner has learned when the window's error rate is at most this and stays there."""
+    cmaes_trials_per_eval: int = 5
+    """Trials (each from a new start) in one CMA-ES fitness evaluation."""
+    cmaes_sigma0: float = 0.1
+    """Initial CMA-ES step size on the 40 BLN weights (trained weights are of order 0.1-1)."""
+    cmaes_popsize: int = 8
+    """CMA-ES population per generation."""
+    ppo_n_steps: int = 512
+    """PPO rollout length (environment steps per update)."""
+    ppo_learning_rate: float = 3e-4
+    """PPO (Adam) learning rate."""
+
+
+@dataclass
 class Config:
     model: ModelConfig = field(default_factory=ModelConfig)
     controller: ControllerConfig = field(default_factory=ControllerConfig)
@@ -180,6 +233,8 @@ class Config:
     course: CourseConfig = field(default_factory=CourseConfig)
     run: RunConfig = field(default_factory=RunConfig)
     log: LogConfig = field(default_factory=LogConfig)
+    env: EnvConfig = field(default_factory=EnvConfig)
+    compare: CompareConfig = field(default_factory=CompareConfig)
     preset: str = "default"
     """Name of the preset the configuration started from ("default" or "paper")."""
 
@@ -232,6 +287,24 @@ _RANGES: dict[str, tuple[float, float, bool, bool]] = {
     "run.trials": (1, 10**7, True, True),
     "run.seed": (0, 2**63 - 1, True, True),
     "log.rate_hz": (0.1, 1e5, True, True),
+    "env.control_timestep": (1e-5, 1.0, True, True),
+    "env.swing_free_cycles": (0.0, 1000.0, True, True),
+    "env.fall_cycles": (0.0, 1e6, False, True),
+    "env.reward_progress": (0.0, 1e6, True, True),
+    "env.reward_touch": (0.0, 1e6, True, True),
+    "env.reward_contact": (0.0, 1e6, True, True),
+    "env.reward_clear": (0.0, 1e6, True, True),
+    "env.reward_fail": (0.0, 1e6, True, True),
+    "env.reward_fall": (0.0, 1e6, True, True),
+    "env.reward_overswing": (0.0, 1e6, True, True),
+    "env.reward_time": (0.0, 1e6, True, True),
+    "compare.window": (1, 10**6, True, True),
+    "compare.max_error_rate": (0.0, 1.0, True, True),
+    "compare.cmaes_trials_per_eval": (1, 10**4, True, True),
+    "compare.cmaes_sigma0": (0.0, 100.0, False, True),
+    "compare.cmaes_popsize": (2, 10**4, True, True),
+    "compare.ppo_n_steps": (2, 10**7, True, True),
+    "compare.ppo_learning_rate": (0.0, 1.0, False, True),
 }
 _CHOICES: dict[str, tuple[str, ...]] = {
     "controller.trace_source": ("stm", "synapse"),

@@ -1,0 +1,137 @@
+"""Building the environments from options: the configuration, its calibration, `load()`."""
+
+from __future__ import annotations
+
+import copy
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+from dm_control.rl import control
+
+from elegant_mj.config import Config, apply_overrides, physics_key, resolve, validate
+from elegant_mj.env.dm_task import ElegantSteppingTask
+from elegant_mj.env.episode import REWARD_TERMS
+from elegant_mj.env.physics import ElegantPhysics
+from elegant_mj.errors import ConfigError
+from elegant_mj.sim.calibration import Calibration, calibrate
+
+LOAD_OPTIONS = ("config", "preset", "overrides", "calibration", "reward", "flat_observation",
+                "first_episode", "random", "task_kwargs")
+
+
+def resolve_config(obstacle_scale: float | None, seed: int | None,
+                   options: Mapping[str, Any]) -> Config:
+    """The configuration the options describe (the caller's `config` is copied, never changed)."""
+    cfg = options.get("config")
+    preset = options.get("preset")
+    overrides = options.get("overrides") or []
+    if cfg is not None and preset is not None:
+        raise ConfigError("give either config or preset, not both")
+    if cfg is not None and not isinstance(cfg, Config):
+        raise ConfigError(f"config must be an elegant_mj.config.Config, got {type(cfg).__name__}")
+    if isinstance(overrides, str) or not all(isinstance(o, str) for o in overrides):
+        raise ConfigError("overrides must be a list of 'key=value' strings")
+    if cfg is None:
+        cfg = resolve(preset or "default", None, list(overrides))
+    else:
+        cfg = copy.deepcopy(cfg)
+        apply_overrides(cfg, list(overrides))
+    if obstacle_scale is not None:
+        if isinstance(obstacle_scale, bool) or not isinstance(obstacle_scale, int | float):
+            raise ConfigError(f"obstacle_scale must be a number, got {obstacle_scale!r}")
+        cfg.trial.scale = float(obstacle_scale)
+    if seed is not None:
+        if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
+            raise ConfigError(f"seed must be an integer >= 0, got {seed!r}")
+        cfg.run.seed = int(seed)
+    apply_reward(cfg, options.get("reward"))
+    return validate(cfg)
+
+
+def apply_reward(cfg: Config, reward: Any) -> None:
+    """`reward={"touch": 0.5, ...}`: weights of REWARD_TERMS, written to cfg.env.reward_*."""
+    if reward is None:
+        return
+    if not isinstance(reward, Mapping):
+        raise ConfigError(f"reward must be a mapping of term to weight, got "
+                          f"{type(reward).__name__}")
+    bad = sorted(set(reward) - set(REWARD_TERMS))
+    if bad:
+        raise ConfigError(f"unknown reward term(s) {', '.join(map(str, bad))} "
+                          f"(known: {', '.join(REWARD_TERMS)})")
+    for name, value in reward.items():
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ConfigError(f"reward weight {name} must be a number, got {value!r}")
+        setattr(cfg.env, f"reward_{name}", float(value))
+
+
+def calibration_for(cfg: Config, cal: Any) -> Calibration:
+    """`cal` checked against `cfg`, or `calibrate(cfg)` (cached) if None."""
+    if cal is None:
+        return calibrate(cfg)
+    if not isinstance(cal, Calibration):
+        raise ConfigError(f"calibration must be a Calibration, got {type(cal).__name__}")
+    if cal.key != physics_key(cfg):
+        raise ConfigError("the calibration was made for a different configuration "
+                          f"(key {cal.key}, this configuration's is {physics_key(cfg)})")
+    return cal
+
+
+def check_random(value: Any) -> Any:
+    """None, an integer seed >= 0 or a `numpy.random.RandomState` (dm_control's convention)."""
+    if value is None or isinstance(value, np.random.RandomState):
+        return value
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 0:
+        raise ConfigError(f"random must be an integer >= 0 or a numpy RandomState, got "
+                          f"{value!r}")
+    return int(value)
+
+
+def load(obstacle_scale: float | None = None, seed: int | None = None,
+         **options: Any) -> control.Environment:
+    """The elegant-stepping dm_control environment (docs/ENV.md).
+
+    Args:
+      obstacle_scale: obstacle scale in [0.2, 1.5] (sets `trial.scale`; default: the
+        configuration's, 1.2).
+      seed: seed of the batch runner's start sequence (sets `run.seed`; default 0).
+      **options:
+        config: an `elegant_mj.config.Config` (copied, never changed);
+        preset: "default" or "paper" (instead of `config`);
+        overrides: list of "key=value" strings, as given to `--set`;
+        calibration: a `Calibration` for this configuration (default: `calibrate(cfg)`, cached);
+        reward: a mapping of reward term to weight (sets `env.reward_<term>`);
+        flat_observation: concatenate the observations into one array (dm_control's option);
+        first_episode: index of the first episode's start distance (default 0);
+        random / task_kwargs={"random": ...}: an int or RandomState; `Task.random` then draws
+          each episode's d0 instead of the batch runner's sequence.
+
+    Raises:
+      ConfigError: for an unknown option or a bad value.
+    """
+    unknown = sorted(set(options) - set(LOAD_OPTIONS))
+    if unknown:
+        raise ConfigError(f"unknown option(s) {', '.join(unknown)} for elegant_mj.env.load "
+                          f"(known: obstacle_scale, seed, {', '.join(LOAD_OPTIONS)})")
+    task_kwargs = options.get("task_kwargs") or {}
+    if not isinstance(task_kwargs, Mapping) or set(task_kwargs) - {"random"}:
+        raise ConfigError("task_kwargs takes only {'random': seed or RandomState}")
+    if "random" in task_kwargs and options.get("random") is not None:
+        raise ConfigError("give random either directly or in task_kwargs, not both")
+    random = check_random(task_kwargs.get("random", options.get("random")))
+    cfg = resolve_config(obstacle_scale, seed, options)
+    cal = calibration_for(cfg, options.get("calibration"))
+    first = options.get("first_episode", 0)
+    if isinstance(first, bool) or not isinstance(first, int | np.integer) or first < 0:
+        raise ConfigError(f"first_episode must be an integer >= 0, got {first!r}")
+    flat = options.get("flat_observation", False)
+    if not isinstance(flat, bool):
+        raise ConfigError(f"flat_observation must be true or false, got {flat!r}")
+    physics = ElegantPhysics.build(cfg, stride_m=cal.stride_m)
+    task = ElegantSteppingTask(cfg, cal, seed=cfg.run.seed, first_episode=int(first),
+                               random=random)
+    # The task ends every episode (clear, fail, fall or timeout), so no time limit; the
+    # controller acts every physics step, as in the batch runner.
+    return control.Environment(physics, task, time_limit=float("inf"), n_sub_steps=1,
+                               flat_observation=flat, legacy_step=False)
