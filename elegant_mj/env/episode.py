@@ -12,14 +12,13 @@ from __future__ import annotations
 
 from typing import Any
 
-import numba
 import numpy as np
 
 from elegant_mj.config import Config
 from elegant_mj.controllers import REFLEX_NAMES
 from elegant_mj.controllers._jit import njit
 from elegant_mj.sim import sensing as S
-from elegant_mj.sim.native import mj_step
+from elegant_mj.sim.native import MJ_STEP, call_model_data
 
 # Episode state es (beside the monitor's ts).
 ES_AIR_S = 0
@@ -104,19 +103,19 @@ def episode_update(sd: np.ndarray, act_dot: np.ndarray, idx: np.ndarray, tp: np.
     return reflex
 
 
-# Not cached: numba cannot cache a function that calls a ctypes pointer (mj_step).
-@numba.njit(cache=False, nogil=True)
-def control_step(m_ptr: int, d_ptr: int, sd: np.ndarray, ctrl: np.ndarray,
+@njit
+def control_step(step_fn: int, m_ptr: int, d_ptr: int, sd: np.ndarray, ctrl: np.ndarray,
                  act_dot: np.ndarray, idx: np.ndarray, tp: np.ndarray, ts: np.ndarray,
                  footfalls: np.ndarray, reflexes: np.ndarray, es: np.ndarray, w: np.ndarray,
                  terms: np.ndarray, lift: float, n_sub: int, muscle: int, belt: int) -> int:
     """Up to `n_sub` physics steps at constant Lift (fewer if the episode ends); returns the
-    last reflex event among them (0 if none)."""
+    last reflex event among them (0 if none). `step_fn` is `native.MJ_STEP`: an argument, so
+    that the compiled code caches across processes."""
     event = 0
     for _ in range(n_sub):
         ctrl[muscle] = lift
         ctrl[belt] = S.belt_command(ts[S.TS_DOWN], tp)
-        mj_step(m_ptr, d_ptr)
+        call_model_data(step_fn, m_ptr, d_ptr)
         r = episode_update(sd, act_dot, idx, tp, ts, footfalls, reflexes, es, w, terms)
         if r != 0:
             event = r
@@ -167,7 +166,7 @@ class Episode:
         """`n_sub` physics steps at `lift`, compiled."""
         ph = self.physics
         self.terms[:] = 0.0
-        r = control_step(ph.model.ptr._address, ph.data.ptr._address, ph.sd, ph.ctrl,
+        r = control_step(MJ_STEP, ph.model.ptr._address, ph.data.ptr._address, ph.sd, ph.ctrl,
                          ph.act_dot, ph.idx, ph.tp, self.ts, self.footfalls, self.reflexes,
                          self.es, self.w, self.terms, lift, n_sub, ph.muscle_id, ph.belt_id)
         self.totals += self.terms
