@@ -207,3 +207,20 @@ def test_bench_counts_the_physics_steps_it_times(cal):
     env.reset(seed=0)
     # 3 steps per action; the episode's 500th step ends it inside the 167th action.
     assert gym_physics_steps(env, 167, -np.ones(1, dtype=np.float32)) == 500
+
+
+@pytest.mark.parametrize("first", ["elegant_mj", "gymnasium"])
+def test_registered_whichever_is_imported_first(first):
+    """In a fresh process: the id is there after both imports, in either order, and
+    `import elegant_mj` alone does not import gymnasium (command-line start-up time)."""
+    import subprocess
+    import sys
+
+    other = "gymnasium" if first == "elegant_mj" else "elegant_mj"
+    code = (f"import sys, {first}; alone = 'gymnasium' in sys.modules; import {other}; "
+            "import gymnasium; print(alone, 'elegant_mj/Stepping-v0' in gymnasium.registry)")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    alone, registered = r.stdout.split()
+    assert registered == "True"
+    assert alone == ("False" if first == "elegant_mj" else "True")
