@@ -112,14 +112,16 @@ def analyse(cfg: Config, out: Path, sz: dict[str, Any]) -> dict[str, Any]:
 def _training_curve(out: Path, sz: dict[str, Any]) -> dict[str, Any]:
     """Obstacle errors (obstacles with a reflex) per obstacle, per training trial on courses."""
     rates = np.zeros((sz["seeds"], sz["course_trials"]))
-    stalls = []
+    stalls, seen = [], []
     for s in range(sz["seeds"]):
         recs = U.records(out / "runs" / _name("course", s) / "trials.jsonl")
         for r in recs:
             rates[s, r["trial"] - 1] = r["obstacle_errors"] / len(r["obstacles"])
         stalls.append(sum(r["outcome"] == "failed" for r in recs))
+        seen.append(sum(sum(o["passed"] or o["error"] for o in r["obstacles"]) for r in recs))
     tail = min(20, sz["course_trials"])
     return {"curve": U.curve_ci(rates), "stalls_per_seed": stalls,
+            "obstacles_met_per_seed": seen,
             "obstacle_error_rate_first_ci": U.ci95(rates[:, :tail].mean(axis=1)),
             "obstacle_error_rate_last_ci": U.ci95(rates[:, -tail:].mean(axis=1)),
             "window": tail}
@@ -263,7 +265,9 @@ def blocks(res: dict[str, Any], prefix: str = "", level: int = 2) -> list[R.Bloc
         f"100. While training on courses the share of obstacles touched went from "
         f"{U.fmt_ci(tr['obstacle_error_rate_first_ci'])} (first {tr['window']} trials) to "
         f"{U.fmt_ci(tr['obstacle_error_rate_last_ci'])} (last {tr['window']}); stalls per "
-        f"seed while training: {tr['stalls_per_seed']}."))
+        f"seed while training: {tr['stalls_per_seed']}. Obstacles met while training (passed "
+        f"or touched), per seed: {tr['obstacles_met_per_seed']} on courses against "
+        f"{sz['single_trials']} (one per trial) on the single obstacle."))
     hb = res["height_bins"]
     b.append(R.table(["leg"] + [f"{lo}-{hi} u" for lo, hi in hb],
                      [[lab] + [U.fmt_ci(c, 1) for c in g[k]["by_height_ci"]]

@@ -4,8 +4,8 @@ The paper's central claim (§2.3, §5) is that the gate of eq. 2 "simplifies the
 assignment problem. This results in quick learning"; it never tested it. Conditions (MODEL.md
 §7): the default stance gate; the Phase pulse; continuous STM (no gate); a gate at the wrong
 phase (swing); no eligibility trace; the pulse and swing gates are scaled to the stance gate's
-drive, and also run unscaled. Every condition learns from w = 0 on the same seeds (the same
-starts), so conditions are compared seed by seed.
+drive, and also run unscaled; the untrained leg is the reference. Every condition starts from
+w = 0 on the same seeds (the same starts), so conditions are compared seed by seed.
 """
 
 from __future__ import annotations
@@ -31,12 +31,14 @@ CONDITIONS: dict[str, dict[str, Any]] = {
     "no_trace": {"controller.eligibility": "none"},
     "phase_unscaled": {"controller.gate": "phase", "controller.gate_scaled": False},
     "swing_unscaled": {"controller.gate": "swing", "controller.gate_scaled": False},
+    # The reference: learning rate 0 keeps w = 0, the leg that never learns.
+    "untrained": {"controller.learning_rate": 0.0},
 }
 LABELS = {
     "stance": "stance gate (default)", "phase": "Phase pulse (scaled)",
     "continuous": "continuous (no gate)", "swing": "swing gate (scaled)",
     "no_trace": "stance gate, no eligibility trace", "phase_unscaled": "Phase pulse, unscaled",
-    "swing_unscaled": "swing gate, unscaled",
+    "swing_unscaled": "swing gate, unscaled", "untrained": "untrained (no learning)",
 }
 SIZES = {"quick": {"seeds": 3, "trials": 100, "scales": [1.2]},
          "full": {"seeds": 10, "trials": 300, "scales": [0.8, 1.2, 1.4]}}
@@ -173,6 +175,16 @@ def blocks(res: dict[str, Any], prefix: str = "", level: int = 2) -> list[R.Bloc
         f"(stance and Phase-pulse gates x scales); in {v['contradicting']} the gated STM was "
         f"significantly worse. Errors of continuous STM relative to the gated: {ratios or 'n/a'}."
         f" {sz['seeds']} seeds x {sz['trials']} trials per condition and scale, from w = 0."))
+    rel = []
+    for key, p in res["per_scale"].items():
+        base = float(np.mean(p["stance"]["errors"]))
+        parts = [f"{LABELS[c]} {np.mean(p[c]['errors']) / base:.2f}x" for c in CONDITIONS
+                 if c != "stance" and base > 0]
+        rel.append(f"scale {key}: " + ", ".join(parts))
+    b.append(R.para(
+        "Errors per seed relative to the default stance gate (same seeds, same starts): "
+        + "; ".join(rel) + ". Whether each difference is significant is in the tables "
+        "(paired CIs)."))
     b.append(R.para(
         f"Drive: the stance gate is open {res['stance_fraction']:.3f} of a nominal cycle; the "
         f"scaled Phase pulse opens at g = {res['gate_gain']['phase']:.2f} and the scaled swing "
