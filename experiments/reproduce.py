@@ -161,6 +161,9 @@ def reproduce(cfg: Config, out: Path, full: bool = False, workers: int | None = 
 
     t0 = time.perf_counter()
     sz = resolve_sizes(full, sizes)
+    from elegant_mj.sim.run_files import check_tree
+
+    check_tree(out)
     if resume:
         check_resume(cfg, out, sz)
     out.mkdir(parents=True, exist_ok=True)

@@ -69,6 +69,7 @@ def one_error_line(err: str, needle: str) -> str:
 class Ctx:
     def __init__(self, root: Path, base: Path) -> None:
         self.root, self.base = root, base
+        self.env: dict[str, str] = {}
 
     def run(self, name: str = "run") -> Path:
         d = self.root / name
@@ -191,6 +192,26 @@ def _saved_experiment(cmd: list[str], **fields: object) -> Callable[[Ctx], list[
     return setup
 
 
+def _sizes(value: str) -> Callable[[Ctx], list[str]]:
+    def setup(c: Ctx) -> list[str]:
+        c.env["ELEGANT_MJ_REPRODUCE_SIZES"] = value
+        return ["reproduce", "--out", str(c.root / "r")]
+    return setup
+
+
+def _huge_header(c: Ctx) -> Path:
+    p = c.npy("w.npy", np.zeros(3))
+    p.write_bytes(p.read_bytes().replace(b"(3,)", b"(99999999999,)"))
+    return p
+
+
+def _unit_file_dir(c: Ctx) -> list[str]:
+    d = c.root / "e" / "seed-001" / "log.mcap"
+    d.mkdir(parents=True)
+    return ["experiment", "quick-learning", "--out", str(c.root / "e"), "--seeds", "2",
+            "--mcap", *TINY[:-1]]
+
+
 def _deep(n: int, open_: str, close: str) -> str:
     return "v = " + open_ * n + "1" + close * n + "\n"
 
@@ -253,7 +274,18 @@ CASES: list[tuple[str, Callable[[Ctx], list[str]], str]] = [
                                        str(c.npy("w.npy", np.zeros(40))), *TINY], "--weights"),
     ("learn-into-finished-run", lambda c: ["learn", "--out", str(c.run()), *TINY],
      "already holds a run"),
+    ("bench-repeats-0", lambda c: ["bench", "--repeats", "0"], "--repeats"),
+    ("bench-trials-negative", lambda c: ["bench", "--trials", "-4"], "--trials"),
+    ("sizes-not-json", _sizes("{quick"), "not valid JSON"),
+    ("sizes-heights-text", _sizes('{"footstep_variance": {"heights": ["a"]}}'), "heights"),
+    ("sizes-heights-number", _sizes('{"footstep_variance": {"heights": 5}}'), "heights"),
+    ("sizes-seeds-float", _sizes('{"quick_learning": {"seeds": 1.5}}'), "seeds"),
+    ("sizes-unknown", _sizes('{"exp9": {}}'), "unknown experiment"),
     # config files
+    ("config-fifo", lambda c: (os.mkfifo(c.root / "f.toml"), [
+        "learn", "--out", str(c.root / "n"), "--config", str(c.root / "f.toml")])[1],
+     "not a regular file"),
+    ("config-bom", _config(b"\xef\xbb\xbf[run]\nseed = 1\n"), "malformed TOML"),
     ("config-not-utf8", _config(b"[run]\nseed = 1 # \xff\xfe\n"), "not UTF-8"),
     ("config-latin1", _config("[trial]\n# d\xe9but\nscale = 1.0\n".encode("latin-1")),
      "not UTF-8"),
@@ -313,7 +345,10 @@ CASES: list[tuple[str, Callable[[Ctx], list[str]], str]] = [
     ("export-long-name", lambda c: ["model", "export", str(c.root / (LONG + ".xml"))],
      "longer than"),
     ("export-empty", lambda c: ["model", "export", ""], "is empty"),
+    ("out-symlink-loop", lambda c: (os.symlink("loop", c.root / "loop"), [
+        "learn", "--out", str(c.root / "loop"), *TINY])[1], "not a directory"),
     # run files that are directories
+    ("experiment-unit-log-is-dir", _unit_file_dir, "is a directory"),
     ("trials-is-dir", _run_file_is_dir("trials.jsonl", "--resume"), "is a directory"),
     ("weights-is-dir", _run_file_is_dir("weights.npy", "--resume"), "is a directory"),
     ("checkpoint-is-dir", _run_file_is_dir("checkpoint.npz", "--resume"), "is a directory"),
@@ -349,7 +384,10 @@ CASES: list[tuple[str, Callable[[Ctx], list[str]], str]] = [
      "expected 2"),
     ("trials-no-config", lambda c: (c.run() / "config.toml").unlink() or [
         "learn", "--out", str(c.root / "run"), "--resume", *TINY], "no config.toml"),
+    ("trials-deep-nesting", _trials_bytes(b"[" * 100000 + b"\n"), "not valid JSON"),
+    ("trials-huge-trial", _edit_rec(0, lambda r: r.update(trial=1e400)), "'trial'"),
     # checkpoint.npz
+    ("ckpt-huge-count", _ckpt(weights=np.zeros(40), trials=np.uint64(2**63)), "follows"),
     ("ckpt-truncated", _ckpt_bytes(lambda b: b[: len(b) // 2]), "checkpoint"),
     ("ckpt-random", _ckpt_bytes(lambda b: os.urandom(len(b))), "checkpoint"),
     ("ckpt-empty", _ckpt_bytes(lambda b: b""), "checkpoint"),
@@ -383,12 +421,21 @@ CASES: list[tuple[str, Callable[[Ctx], list[str]], str]] = [
      "not a valid .npy"),
     ("weights-text-file", _weights(lambda c: c.file("w.npy", "0.0\n" * 40)),
      "not a valid .npy"),
+    ("weights-huge-header", _weights(_huge_header), "not a valid .npy"),
+    ("weights-dev-zero", _weights(lambda c: Path("/dev/zero")), "not a regular file"),
     ("weights-missing", _weights(lambda c: c.root / "none.npy"), "does not exist"),
     ("weights-dir", _weights(lambda c: c.root), "is a directory"),
     ("run-weights-corrupt", lambda c: ((c.run() / "checkpoint.npz").unlink(),
                                        (c.root / "run" / "weights.npy").write_bytes(b"\x93NUMPY"),
                                        ["learn", "--out", str(c.root / "run"), "--resume",
                                         *TINY])[2], "the run's weights file"),
+    ("run-weights-symlink-dev", lambda c: (
+        (c.run() / "checkpoint.npz").unlink(), (c.root / "run" / "weights.npy").unlink(),
+        os.symlink("/dev/zero", c.root / "run" / "weights.npy"),
+        ["learn", "--out", str(c.root / "run"), "--resume", *TINY])[3], "not a regular file"),
+    ("run-config-preset-list", lambda c: ((c.run() / "config.toml").write_text(
+        'preset = ["x"]\n'), ["learn", "--out", str(c.root / "run"), "--resume", *TINY])[1],
+     "preset"),
     ("run-config-corrupt", lambda c: ((c.run() / "config.toml").write_text("[run\n"), [
         "learn", "--out", str(c.root / "run"), "--resume", *TINY])[1], "malformed TOML"),
     ("run-config-binary", lambda c: ((c.run() / "config.toml").write_bytes(b"\xff\xfe"), [
@@ -453,7 +500,10 @@ def test_bad_input_is_one_line_and_changes_nothing(setup, needle, base_run, tmp_
 
     monkeypatch.setattr(TrialRunner, "run", no_simulation)
     monkeypatch.chdir(tmp_path)
-    argv = setup(Ctx(tmp_path, base_run))
+    ctx = Ctx(tmp_path, base_run)
+    argv = setup(ctx)
+    for k, v in ctx.env.items():
+        monkeypatch.setenv(k, v)
     before = tree(tmp_path)
     capsys.readouterr()
     code = main(argv)
@@ -461,6 +511,19 @@ def test_bad_input_is_one_line_and_changes_nothing(setup, needle, base_run, tmp_
     assert code == 2, err
     one_error_line(err, needle)
     assert tree(tmp_path) == before
+
+
+def test_resume_alone_continues_the_saved_run(base_run, tmp_path, capsys):
+    # No flags but --trials: the run's own config.toml is the base, so the run goes on as it
+    # was started, and config.toml then says how many trials it holds.
+    d = tmp_path / "run"
+    shutil.copytree(base_run, d)
+    assert main(["learn", "--out", str(d), "--resume", "--trials", "3", "--quiet"]) == 0
+    lines = (d / "trials.jsonl").read_text().splitlines()
+    assert lines[:2] == (base_run / "trials.jsonl").read_text().splitlines()
+    assert len(lines) == 3
+    assert "trials = 3" in (d / "config.toml").read_text()
+    assert "timeout_cycles = 2" in (d / "config.toml").read_text()
 
 
 def test_corpus_size():
@@ -634,6 +697,13 @@ def test_broken_pipe_on_stdout(base_run, tmp_path):
     proc.wait(timeout=60)
     assert proc.returncode == 2, err
     one_error_line(err, "output pipe was closed")
+
+
+def test_closed_stderr(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "elegant_mj.cli", "learn", "--out", ""],
+                          cwd=tmp_path, stderr=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                          timeout=60, preexec_fn=lambda: os.close(2))
+    assert proc.returncode == 2
 
 
 def test_help_into_a_closed_pipe(tmp_path):

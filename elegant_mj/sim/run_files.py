@@ -188,6 +188,20 @@ def check_run_files(out: Path, names: tuple[str, ...] = ALL_FILES) -> None:
         _is_file(out / name, "run file")
 
 
+_UNIT_FILES = (*ALL_FILES, "unit.json", "post.jsonl", "log.mcap.prev")
+
+
+def check_tree(out: Path) -> None:
+    """No directory anywhere under `out` has the name of a run file (an experiment's unit
+    directories lie one or two levels down); checked before an experiment writes anything."""
+    if not out.is_dir():
+        return
+    for dirpath, dirnames, _ in os.walk(out):
+        for name in dirnames:
+            if name in _UNIT_FILES:
+                raise RunFileError(f"run file {Path(dirpath) / name} is a directory")
+
+
 def check_run_dir(cfg: Config, out: Path, resume: bool,
                   weights: np.ndarray | None = None) -> RunState:
     """Read and check the run directory `out` for a run of `cfg`; write nothing.
