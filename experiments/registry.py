@@ -16,9 +16,11 @@ def run_experiment(name: str, cfg: Config, out: Path, seeds: int = 10, workers: 
         raise ConfigError(f"--seeds must be at least 1, got {seeds}")
     if mcap:
         cfg.log.mcap = True
-    from elegant_mj.sim.run_files import check_tree
+    from elegant_mj.sim.run_files import check_tree, refuse_overwrite
 
     check_tree(out)
+    if not resume:
+        refuse_overwrite(out, "experiment")
     if resume:
         from elegant_mj.sim.run_files import check_same_run, saved_trials
 

@@ -161,9 +161,11 @@ def reproduce(cfg: Config, out: Path, full: bool = False, workers: int | None = 
 
     t0 = time.perf_counter()
     sz = resolve_sizes(full, sizes)
-    from elegant_mj.sim.run_files import check_tree
+    from elegant_mj.sim.run_files import check_tree, refuse_overwrite
 
     check_tree(out)
+    if not resume:
+        refuse_overwrite(out, "reproduction")
     if resume:
         check_resume(cfg, out, sz)
     out.mkdir(parents=True, exist_ok=True)

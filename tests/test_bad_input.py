@@ -188,7 +188,9 @@ def _saved_experiment(cmd: list[str], **fields: object) -> Callable[[Ctx], list[
         (d / "seed-000").mkdir()
         (d / "seed-000" / "trials.jsonl").write_text('{"trial": 1}\n')
         n = 1 if cmd[0] == "reproduce" else 2
-        return [*cmd[:n], "--out", str(d), "--resume", *cmd[n:]]
+        resume = [] if "--fresh" in cmd else ["--resume"]
+        args = [a for a in cmd if a != "--fresh"]
+        return [*args[:n], "--out", str(d), *resume, *args[n:]]
     return setup
 
 
@@ -477,6 +479,10 @@ CASES: list[tuple[str, Callable[[Ctx], list[str]], str]] = [
                                                     "--trials", "100"]), "fewer than"),
     ("experiment-resume-log", _saved_experiment(["experiment", "quick-learning", "--mcap"]),
      "log.mcap"),
+    ("experiment-into-finished", _saved_experiment(["experiment", "quick-learning", "--fresh"]),
+     "already holds 1 run"),
+    ("reproduce-into-finished", _saved_experiment(["reproduce", "--fresh"]),
+     "already holds 1 run"),
     ("reproduce-resume-model", _saved_experiment(["reproduce", "--set",
                                                   "model.servo_kp=50"]), "model.servo_kp"),
     ("reproduce-resume-saved-differs", _saved_experiment(["reproduce", "--preset", "default"],

@@ -202,6 +202,19 @@ def check_tree(out: Path) -> None:
                 raise RunFileError(f"run file {Path(dirpath) / name} is a directory")
 
 
+def refuse_overwrite(out: Path, what: str) -> None:
+    """Without --resume, an output directory whose runs hold finished trials is not reused:
+    starting again there would delete them."""
+    if not out.is_dir():
+        return
+    held = [Path(dp) for dp, _, files in os.walk(out) if "trials.jsonl" in files
+            and (Path(dp) / "trials.jsonl").stat().st_size > 0]
+    if held:
+        raise ResumeError(f"{out} already holds {len(held)} run(s) of a {what} with finished "
+                          f"trials (e.g. {held[0]}); continue with --resume, or choose another "
+                          f"--out")
+
+
 def check_run_dir(cfg: Config, out: Path, resume: bool,
                   weights: np.ndarray | None = None) -> RunState:
     """Read and check the run directory `out` for a run of `cfg`; write nothing.
