@@ -40,6 +40,14 @@ def base_run(tmp_path_factory) -> Path:
     return d
 
 
+@pytest.fixture(scope="module")
+def base_log(tmp_path_factory) -> Path:
+    """A real MCAP log of a tiny run (`learn --mcap`)."""
+    d = tmp_path_factory.mktemp("logged") / "run"
+    assert main(["learn", "--out", str(d), "--mcap", *TINY]) == 0
+    return d / "log.mcap"
+
+
 def tree(root: Path) -> dict[str, str]:
     """Every entry under root: files by sha256, directories and others by kind."""
     out: dict[str, str] = {}
@@ -67,9 +75,14 @@ def one_error_line(err: str, needle: str) -> str:
 
 # ---- helpers that build the damaged inputs ------------------------------------------------------
 class Ctx:
-    def __init__(self, root: Path, base: Path) -> None:
-        self.root, self.base = root, base
+    def __init__(self, root: Path, base: Path, log: Path) -> None:
+        self.root, self.base, self.log = root, base, log
         self.env: dict[str, str] = {}
+
+    def mcap(self, name: str = "in.mcap", keep: int | None = None) -> Path:
+        """A copy of the real log, cut to its first `keep` bytes."""
+        data = self.log.read_bytes()
+        return self.file(name, data if keep is None else data[:keep])
 
     def run(self, name: str = "run") -> Path:
         d = self.root / name
@@ -442,6 +455,39 @@ CASES: list[tuple[str, Callable[[Ctx], list[str]], str]] = [
         "learn", "--out", str(c.root / "run"), "--resume", *TINY])[1], "malformed TOML"),
     ("run-config-binary", lambda c: ((c.run() / "config.toml").write_bytes(b"\xff\xfe"), [
         "learn", "--out", str(c.root / "run"), "--resume", *TINY])[1], "not UTF-8"),
+    # MCAP logs: `log info` and `log recover`
+    ("log-info-shorter-than-magic", lambda c: ["log", "info", str(c.file("s.mcap",
+                                                                          b"\x89MC"))], "s.mcap"),
+    ("log-info-empty", lambda c: ["log", "info", str(c.file("e.mcap", b""))], "e.mcap"),
+    ("log-info-random", lambda c: ["log", "info", str(c.file("r.mcap", os.urandom(4096)))],
+     "r.mcap"),
+    ("log-info-npy", lambda c: ["log", "info", str(c.base / "weights.npy")], "weights.npy"),
+    ("log-info-dir", lambda c: ["log", "info", str(c.root)], "directory"),
+    ("log-info-missing", lambda c: ["log", "info", str(c.root / "no.mcap")], "no.mcap"),
+    ("log-info-fifo", lambda c: (os.mkfifo(c.root / "f.mcap"), [
+        "log", "info", str(c.root / "f.mcap")])[1], "not a regular file"),
+    ("log-recover-fifo-input", lambda c: (os.mkfifo(c.root / "f.mcap"), [
+        "log", "recover", str(c.root / "f.mcap"), str(c.root / "o.mcap")])[1],
+     "not a regular file"),
+    ("log-recover-onto-device", lambda c: ["log", "recover", str(c.mcap()), "/dev/full"],
+     "not a regular file"),
+    ("mcap-log-is-fifo", lambda c: (os.mkfifo(c.root / "n" / "log.mcap") if (
+        c.root / "n").mkdir() is None else None, [
+        "learn", "--out", str(c.root / "n"), "--mcap", *TINY])[1], "not a regular file"),
+    ("log-recover-onto-dir", lambda c: ["log", "recover", str(c.mcap()), str(c.root)],
+     "directory"),
+    ("log-recover-onto-input", lambda c: ["log", "recover", str(c.mcap()),
+                                          str(c.root / "in.mcap")], "differ"),
+    ("log-recover-onto-input-dotted", lambda c: ["log", "recover", str(c.mcap()),
+                                                 str(c.root / "." / "in.mcap")], "differ"),
+    ("log-recover-short-input", lambda c: ["log", "recover", str(c.mcap(keep=5)),
+                                           str(c.root / "out.mcap")], "in.mcap"),
+    ("log-recover-random-input", lambda c: ["log", "recover", str(c.file(
+        "r.mcap", os.urandom(3000))), str(c.root / "out.mcap")], "r.mcap"),
+    ("log-recover-under-file", lambda c: ["log", "recover", str(c.mcap()),
+                                          str(c.file("f", "k") / "out.mcap")], "out.mcap"),
+    ("log-recover-input-dir", lambda c: ["log", "recover", str(c.root),
+                                         str(c.root / "out.mcap")], "directory"),
     # resume with other settings: one case per kind of field
     ("resume-model", lambda c: ["learn", "--out", str(c.run()), "--resume", "--set",
                                 "model.timestep=0.001", *TINY], "model.timestep"),
@@ -497,8 +543,8 @@ CASES: list[tuple[str, Callable[[Ctx], list[str]], str]] = [
 
 
 @pytest.mark.parametrize(("setup", "needle"), [c[1:] for c in CASES], ids=[c[0] for c in CASES])
-def test_bad_input_is_one_line_and_changes_nothing(setup, needle, base_run, tmp_path, capsys,
-                                                   monkeypatch):
+def test_bad_input_is_one_line_and_changes_nothing(setup, needle, base_run, base_log, tmp_path,
+                                                   capsys, monkeypatch):
     from elegant_mj.sim.trial import TrialRunner
 
     def no_simulation(*a, **k):
@@ -506,7 +552,7 @@ def test_bad_input_is_one_line_and_changes_nothing(setup, needle, base_run, tmp_
 
     monkeypatch.setattr(TrialRunner, "run", no_simulation)
     monkeypatch.chdir(tmp_path)
-    ctx = Ctx(tmp_path, base_run)
+    ctx = Ctx(tmp_path, base_run, base_log)
     argv = setup(ctx)
     for k, v in ctx.env.items():
         monkeypatch.setenv(k, v)
@@ -710,6 +756,25 @@ def test_closed_stderr(tmp_path):
                           cwd=tmp_path, stderr=subprocess.DEVNULL, stdout=subprocess.PIPE,
                           timeout=60, preexec_fn=lambda: os.close(2))
     assert proc.returncode == 2
+
+
+def test_log_info_of_a_cut_log_says_incomplete(base_log, tmp_path, capsys):
+    # Shorter than a footer (it cannot even seek to one): reported, not an error.
+    for keep in (8, 9, 40):
+        p = tmp_path / f"cut{keep}.mcap"
+        p.write_bytes(base_log.read_bytes()[:keep])
+        assert main(["log", "info", str(p)]) == 0
+        assert "INCOMPLETE" in capsys.readouterr().out
+
+
+def test_log_info_into_a_closed_pipe(base_log, tmp_path):
+    # `elegant-mj log info X | head -0`: the reader is gone before anything is written.
+    proc = _spawn(["log", "info", str(base_log)], tmp_path)
+    proc.stdout.close()
+    err = proc.stderr.read()
+    proc.wait(timeout=60)
+    assert proc.returncode == 2, err
+    one_error_line(err, "output pipe was closed")
 
 
 def test_help_into_a_closed_pipe(tmp_path):

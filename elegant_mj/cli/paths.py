@@ -98,7 +98,10 @@ def check_out_file(text: str, flag: str) -> Path:
 
 
 def check_run_file(out: Path, name: str, flag: str) -> None:
-    """A file the run writes inside `out` (e.g. log.mcap) must not be a directory."""
+    """A file the run writes inside `out` (e.g. log.mcap) must be a regular file if it exists
+    (a directory cannot be written, a device or FIFO must not be renamed over)."""
     p = out / name
     if p.is_dir():
         raise OutputPathError(f"{flag}: {_show(p)} is a directory")
+    if os.path.lexists(p) and not p.is_file():
+        raise OutputPathError(f"{flag}: {_show(p)} is not a regular file")

@@ -119,7 +119,7 @@ def _info_indexed(p: Path) -> LogInfo | None:
                 col.add(channel.topic, msg.log_time, msg.data)
             metadata = {m.name: m.metadata for m in reader.iter_metadata()}
             attachments = [(a.name, len(a.data)) for a in reader.iter_attachments()]
-        except READ_ERRORS:
+        except (*READ_ERRORS, OSError):  # OSError: a file shorter than a footer cannot seek
             return None
     st = summary.statistics
     topics = []

@@ -31,6 +31,8 @@ class LogFileError(ElegantError):
 def check_file(path: str | Path) -> Path:
     """The path, if it names a readable file that starts like MCAP; else LogFileError."""
     p = Path(path)
+    if p.exists() and not p.is_dir() and not p.is_file():  # a FIFO would block the read
+        raise LogFileError(f"{p} is not a regular file, not an MCAP file")
     try:
         with open(p, "rb") as fh:
             head = fh.read(len(MAGIC))

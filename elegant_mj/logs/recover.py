@@ -25,6 +25,8 @@ def _check_output(src: Path, dst: Path) -> None:
         raise LogFileError("log recover writes a new file: OUT must differ from IN")
     if dst.is_dir():
         raise LogFileError(f"{dst} is a directory; give the recovered file's name")
+    if dst.exists() and not dst.is_file():  # a device or FIFO: never renamed over
+        raise LogFileError(f"{dst} is not a regular file; give the recovered file's name")
     if not dst.parent.exists():
         raise LogFileError(f"cannot write {dst}: folder {dst.parent} does not exist")
     if not dst.parent.is_dir():
