@@ -189,6 +189,7 @@ def training_length_table(lengths: list[dict[str, Any]]) -> Block:
         row = [f"{c['section']}: {c['claim']}"]
         for x in lengths:
             ci = x["claims"][i]
-            row.append(ci["verdict"] + (" (fragile)" if ci["fragile"] else ""))
+            row.append(f"**{ci['verdict']}**" + (" (fragile)" if ci["fragile"] else "")
+                       + f": {ci['measured'].split('; ')[0]}")
         rows.append(row)
     return table(header, rows)
