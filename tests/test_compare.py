@@ -74,3 +74,14 @@ def test_other_settings_in_the_same_directory_are_refused(tmp_path, capsys):
 ])
 def test_bad_input_is_one_line(tmp_path, capsys, args, needle):
     _one_line_error(capsys, main(["compare", "--out", str(tmp_path / "x"), *args]), needle)
+
+
+def test_a_corrupt_result_is_a_one_line_error(tmp_path, capsys):
+    out = tmp_path / "c"
+    args = ["compare", "--learners", "bln", "--seeds", "1", "--budget-trials", "2", "--out",
+            str(out)]
+    assert main(args) == 0
+    (out / "results" / "bln-seed0.json").write_text("{not json")
+    capsys.readouterr()
+    _one_line_error(capsys, main(args), "bln-seed0.json")
+    assert (out / "results" / "bln-seed0.json").read_text() == "{not json"  # left as it was

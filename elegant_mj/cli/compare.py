@@ -19,6 +19,8 @@ def compare_command(cfg: Config, args: argparse.Namespace) -> None:
         QUICK["seeds"] if args.quick else DEFAULT_SEEDS)
     budget = args.budget_trials if args.budget_trials is not None else (
         QUICK["budget_trials"] if args.quick else DEFAULT_BUDGET)
+    if args.quick:
+        cfg.trial.timeout_cycles = QUICK["timeout_cycles"]
     out = Path(args.out)
     results = run_compare(cfg, learners, seeds, budget, out)
     report = write_report(results, cfg, out)

@@ -26,8 +26,10 @@ from elegant_mj.sim.calibration import Calibration, calibrate
 
 LEARNERS: dict[str, Callable[[Config, Calibration, int, int, OnTrial], None]] = {
     "bln": run_bln, "cmaes": run_cmaes, "ppo": run_ppo}
-QUICK = {"seeds": 1, "budget_trials": 150}
-"""--quick: one seed, 150 trials per learner (under 3 minutes on 2 idle cores)."""
+QUICK = {"seeds": 1, "budget_trials": 100, "timeout_cycles": 10}
+"""--quick: one seed, 100 trials per learner, trials time out after 10 cycles instead of 25
+(a clear takes about 6.4). An agent that stands still (PPO early on) then costs 1,000 actions
+per trial instead of 2,500."""
 
 
 def parse_learners(text: str) -> list[str]:
@@ -81,7 +83,11 @@ def run_compare(cfg: Config, learners: Sequence[str], seeds: int, budget: int, o
         for seed in range(seeds):
             path = out / "results" / f"{name}-seed{seed}.json"
             if path.exists():
-                results.append(json.loads(path.read_text(encoding="utf-8")))
+                try:
+                    results.append(json.loads(path.read_text(encoding="utf-8")))
+                except (OSError, ValueError) as exc:
+                    raise ConfigError(f"{path} is not a readable result ({exc}); delete it "
+                                      "to run that learner and seed again") from None
                 continue
             results.append(_run_one(cfg, cal, name, seed, budget, path, progress))
     return results
