@@ -183,8 +183,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", metavar="DIR", required=True,
                    help="results, config, curves.png and REPORT.md; rerun to resume")
     p.add_argument("--quick", action="store_true",
-                   help="1 seed and 100 trials unless given, trials time out after 10 "
-                        "cycles: about 3 minutes on 2 cores")
+                   help="1 seed and 100 trials unless given; trials time out after 10 "
+                        "cycles (a small, fast comparison)")
     _config_args(p)
 
     p = sub.add_parser("log", help="MCAP log utilities")
