@@ -116,7 +116,7 @@ def test_schemas_counts_and_summary(logged, cfg):
     assert counts["/weights"] == len(_changed_weights(weights))
     assert counts["/reflex"] == sum(len(r.reflexes) for r in results)
     assert summary.statistics.message_count == sum(counts.values())
-    assert summary.chunk_indexes and all(c.compression == "zstd" for c in summary.chunk_indexes)
+    assert summary.chunk_indexes and all(c.compression == "" for c in summary.chunk_indexes)
 
 
 def test_stream_reader_and_message_indexes(logged):
@@ -124,7 +124,6 @@ def test_stream_reader_and_message_indexes(logged):
     message of its channel and time."""
     import struct
 
-    import zstandard
     from mcap.records import Chunk, Footer, MessageIndex
 
     path = logged[0]
@@ -135,7 +134,8 @@ def test_stream_reader_and_message_indexes(logged):
     assert isinstance(records[-1], Footer)
     for rec in records:
         if isinstance(rec, Chunk):
-            raw = zstandard.decompress(rec.data, max_output_size=rec.uncompressed_size)
+            raw = rec.data  # chunks are written uncompressed (the writer's cost, FOXGLOVE.md)
+            assert len(raw) == rec.uncompressed_size
         elif isinstance(rec, MessageIndex):
             for t, off in rec.records:
                 op, _, ch, _, log_time, _ = struct.unpack_from("<BQHIQQ", raw, off)
@@ -476,12 +476,18 @@ def test_cli_errors_are_one_line_and_exit_2(logged, tmp_path):
 
 
 def test_recover_truncated_files(logged, tmp_path):
-    """Cut anywhere, the file is rewritten into a valid one holding a prefix of the messages."""
+    """Cut anywhere, the file is rewritten into a valid one holding a prefix of the messages:
+    every trial whose chunk is whole (a trial is flushed as its own chunk)."""
     path = logged[0]
     data = path.read_bytes()
+    with open(path, "rb") as fh:
+        chunks = sorted(make_reader(fh).get_summary().chunk_indexes,
+                        key=lambda c: c.chunk_start_offset)
+    assert len(chunks) >= N_TRIALS
     full = sum(len(v) for v in read_all(path).values())
+    mid = [c.chunk_start_offset + c.chunk_length // 2 for c in chunks[1:3]]
     kept = []
-    for cut in (len(data) // 3, len(data) // 2, len(data) - 100, len(data)):
+    for cut in (*mid, len(data) - 100, len(data)):
         src = tmp_path / f"cut{cut}.mcap"
         src.write_bytes(data[:cut])
         dst = tmp_path / f"fixed{cut}.mcap"
@@ -490,6 +496,11 @@ def test_recover_truncated_files(logged, tmp_path):
         n = sum(len(v) for v in msgs.values())
         assert n == res["messages"] <= full
         kept.append(n)
+        if cut in mid:  # the trials before the torn chunk, whole
+            whole = mid.index(cut) + 1
+            ends = [m["trial"] for _, m in msgs["/trial"] if m["event"] == "end"]
+            assert ends == list(range(1, whole + 1))
+            assert len(msgs["/leg/state"]) == sum(len(r.frames) for r in logged[1][:whole])
         if cut < len(data):  # read through, not by the (missing) summary
             li = LI.info(src)
             assert not li.complete and "recover" in LI.format_info(li)
@@ -673,7 +684,8 @@ def test_bench_paths(cfg, calibration, params, tmp_path):
     second are those of the same trials logged here (the file size to within the 2 % that
     metadata such as versions may vary)."""
     paths = bench_logging_paths(cfg, calibration, trials=2)
-    assert set(paths) == {"logging", "logging_bytes_per_sim_s", "logging_messages_per_run"}
+    assert set(paths) == {"logging", "logging_bytes_per_sim_s", "logging_messages_per_run",
+                          "logging_cpu_overhead_fraction"}
     steps_per_s = paths["logging"]()
     runner = TrialRunner(cfg, params, log_every=log_every_for(cfg))
     out = tmp_path / "same.mcap"
@@ -687,8 +699,8 @@ def test_bench_paths(cfg, calibration, params, tmp_path):
     assert paths["logging_messages_per_run"]() == li.messages
     per_s = li.size / (steps * cfg.model.timestep)
     assert paths["logging_bytes_per_sim_s"]() == pytest.approx(per_s, rel=0.02)
-    assert 3e3 < per_s < 3e4  # measured 9-10 kB per simulated second at 50 Hz
-    assert np.isfinite(steps_per_s)
+    assert 0.8 * 35.2e3 < per_s < 1.2 * 35.2e3  # measured 35.2 kB per simulated second
+    assert np.isfinite(steps_per_s) and np.isfinite(paths["logging_cpu_overhead_fraction"]())
 
 
 # ---- crash safety, in a subprocess -------------------------------------------------------------

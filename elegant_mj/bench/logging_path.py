@@ -22,11 +22,16 @@ def bench_logging_paths(cfg: Config, cal: Any, trials: int = 10) -> dict[str, Ca
     """For `elegant-mj bench`: "logging" runs what the closed-loop path runs (a fresh runner,
     trials 0 .. trials-1) with logging at the default rate into a temporary file, and returns
     physics steps per second, closing the file included; "logging_bytes_per_sim_s" is the last
-    file's size per simulated second and "logging_messages_per_run" its message count."""
+    file's size per simulated second and "logging_messages_per_run" its message count.
+
+    "logging_cpu_overhead_fraction" runs the same trials without logging right after, and
+    compares the two runs' CPU time (`time.process_time`): on a machine shared with other
+    processes the wall-clock figures move with their load, the process's own CPU time much
+    less."""
     geometry = LegGeometry.from_config(cfg)
     tmp = Path(tempfile.mkdtemp(prefix="elegant_mj_bench_"))
     atexit.register(shutil.rmtree, tmp, True)
-    last = {"calls": 0, "bytes": 0.0, "sim_s": 0.0, "messages": 0.0}
+    last = {"calls": 0, "bytes": 0.0, "sim_s": 0.0, "messages": 0.0, "cpu": 0.0}
 
     def logging() -> float:
         path = tmp / f"bench{last['calls']}.mcap"
@@ -36,12 +41,14 @@ def bench_logging_paths(cfg: Config, cal: Any, trials: int = 10) -> dict[str, Ca
                                install_sigterm=False, source="bench")
         steps = 0
         t0 = time.perf_counter()
+        c0 = time.process_time()
         for i in range(trials):
             res = runner.run(d0_for_trial(cfg, 0, i))
             logger.trial(i + 1, res, runner.weights)
             steps += res.physics_steps
         logger.close()
         elapsed = time.perf_counter() - t0
+        last["cpu"] = time.process_time() - c0
         last["bytes"] = float(path.stat().st_size)
         last["sim_s"] = steps * cfg.model.timestep
         last["messages"] = float(info(path).messages)
@@ -51,5 +58,13 @@ def bench_logging_paths(cfg: Config, cal: Any, trials: int = 10) -> dict[str, Ca
     def bytes_per_sim_s() -> float:
         return last["bytes"] / last["sim_s"] if last["sim_s"] else 0.0
 
+    def cpu_overhead() -> float:
+        runner = TrialRunner(cfg, params_for(cfg, cal))
+        c0 = time.process_time()
+        for i in range(trials):
+            runner.run(d0_for_trial(cfg, 0, i))
+        return last["cpu"] / (time.process_time() - c0) - 1.0
+
     return {"logging": logging, "logging_bytes_per_sim_s": bytes_per_sim_s,
-            "logging_messages_per_run": lambda: last["messages"]}
+            "logging_messages_per_run": lambda: last["messages"],
+            "logging_cpu_overhead_fraction": cpu_overhead}

@@ -122,6 +122,9 @@ def run_bench(cfg: Config | None = None, repeats: int = 5, trials: int = 10) -> 
         if name.endswith(("_bytes_per_sim_s", "_messages_per_run")):
             out[name] = round(v)
             continue
+        if name.endswith("_fraction"):
+            out[name] = round(v, 3)
+            continue
         out[f"{name}_steps_per_s"] = round(v)
         out[f"{name}_ratio_to_bare"] = round(v / b, 3)
         if name == "logging":

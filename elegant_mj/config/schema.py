@@ -169,7 +169,8 @@ class LogConfig:
     rate_hz: float = 50.0
     """Logged frames per simulated second (every k-th physics step, k = 1/(rate dt)). 50 Hz:
     Lichtblick warns about topics above 60 Hz, a screen shows at most 60 frames a second, and
-    at 100 Hz the writer's per-message cost is 0.12-0.14 of the closed loop (docs/FOXGLOVE.md)."""
+    at 100 Hz logging costs about 0.28 of the closed loop's CPU time, 0.16-0.18 at 50 Hz
+    (docs/FOXGLOVE.md, Cost)."""
 
 
 @dataclass

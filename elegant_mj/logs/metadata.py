@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import importlib.metadata
 import json
 import platform
@@ -14,14 +15,22 @@ VERSION_PACKAGES = ("elegant-mj", "numpy", "mujoco", "dm-control", "numba", "fox
                     "zstandard")
 
 
-def package_versions() -> dict[str, str]:
+@functools.cache
+def _versions() -> tuple[tuple[str, str], ...]:
+    # importlib.metadata parses each package's METADATA file: about 35 ms for these eleven,
+    # which an experiment of many short runs would pay per log. They do not change while the
+    # process runs.
     out = {"python": platform.python_version(), "platform": platform.platform()}
     for name in VERSION_PACKAGES:
         try:
             out[name] = importlib.metadata.version(name)
         except importlib.metadata.PackageNotFoundError:
             out[name] = "not installed"
-    return out
+    return tuple(out.items())
+
+
+def package_versions() -> dict[str, str]:
+    return dict(_versions())
 
 
 def flat_config(cfg: Config) -> dict[str, str]:

@@ -27,7 +27,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from foxglove.mcap import MCAPCompression, MCAPWriteOptions
+from foxglove.mcap import MCAPWriteOptions
 from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
 from foxglove_schemas_protobuf.Log_pb2 import Log
 from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
@@ -115,8 +115,10 @@ class McapRunLogger:
             raise LogFileError(f"cannot create {self.path}: {exc.strerror or exc}") from None
         self._prev_info: R.PreviousLog | None = None
         self._ctx = foxglove.Context()
-        opts = MCAPWriteOptions(compression=MCAPCompression.Zstd, chunk_size=chunk_size,
-                                compression_threads=0)  # the loop is the only thread we use
+        # Uncompressed chunks: per frame the writer costs about 2.3 us of CPU so, 3.6 us with
+        # lz4 and 5.8 us with zstd, against the 42 us the closed loop spends on a 50 Hz frame
+        # (docs/FOXGLOVE.md, Cost). `log recover` writes a zstd copy, about 4 times smaller.
+        opts = MCAPWriteOptions(compression=None, chunk_size=chunk_size, compression_threads=0)
         try:
             self._w = foxglove.open_mcap(self.path, allow_overwrite=True, context=self._ctx,
                                          writer_options=opts)
@@ -260,8 +262,13 @@ class McapRunLogger:
                                 "start_s": start / 1e9}
         if summary and "d0" in summary:
             head["d0"] = summary["d0"]
-        rows = self._encoder.encode(index, f, frame_ns) if len(f) else None
-        opening = self._encoder.encode(index, f[:1], np.array([start])) if len(f) else None
+        rows = opening = None
+        if len(f):
+            # One encoding call: the trial's opening /tf (its first frame's pose at the start
+            # time) is row 0, the frames follow.
+            both = self._encoder.encode(index, np.concatenate([f[:1], f]),
+                                        np.concatenate([[start], frame_ns]))
+            opening, rows = both[:1], both[1:]
         # before: (time, topic, data) at or before the first frame; after: after the frames of
         # the same time.
         before = [(start, "/trial", to_json(head))]

@@ -30,6 +30,7 @@ from foxglove_schemas_protobuf.SceneEntityDeletion_pb2 import SceneEntityDeletio
 from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
 
 from elegant_mj.config import Config
+from elegant_mj.logs.wire import padded_varint_bytes
 from elegant_mj.sim import kernel as K
 from elegant_mj.sim.model import build_model
 
@@ -251,6 +252,13 @@ def _add_entity(update: SceneUpdate, e: Entity, rgba: tuple[float, ...], unit_m:
         _set_rgba(prim.color, rgba)
 
 
+_SEC_MARK = 2**34 + 0x5A5A5
+_NSEC_MARK = 2**28 + 0x3C3C3
+"""Placeholder timestamps, each a 5-byte varint: a scene is serialized once per key with these,
+and each message swaps in the real time as padded 5-byte varints (same length, valid
+protobuf), because serializing a dozen entities costs tens of microseconds a message."""
+
+
 class SceneStates:
     """The /scene message of each scene key, built once and stamped per use. Every message
     holds the whole scene (and deletes the markers that are off), so that the latest /scene
@@ -259,9 +267,12 @@ class SceneStates:
 
     def __init__(self, geom: LegGeometry) -> None:
         self.geom = geom
-        self._cache: dict[int, SceneUpdate] = {}
+        self._cache: dict[int, bytes] = {}
+        self._sec = padded_varint_bytes(_SEC_MARK)
+        self._nsec = padded_varint_bytes(_NSEC_MARK)
 
-    def build(self, key: int) -> SceneUpdate:
+    def build(self, key: int, time_ns: int = 0) -> SceneUpdate:
+        """The SceneUpdate of `key` (see `scene_keys`), every entity stamped `time_ns`."""
         stance, sight, touched = bool(key & 1), bool(key & 2), key // 4 - 1
         touched_id = self.geom.obstacles[touched][0] if touched >= 0 else None
         update = SceneUpdate()
@@ -278,15 +289,25 @@ class SceneStates:
             elif e.id == "range" and sight:
                 rgba = RAY_RGBA
             _add_entity(update, e, rgba, self.geom.unit_m)
+        sec, nsec = divmod(int(time_ns), 1_000_000_000)
+        for item in (*update.entities, *update.deletions):
+            item.timestamp.seconds, item.timestamp.nanos = sec, nsec
         return update
 
+    def _template(self, key: int) -> bytes:
+        update = self.build(key)
+        for item in (*update.entities, *update.deletions):
+            item.timestamp.seconds, item.timestamp.nanos = _SEC_MARK, _NSEC_MARK
+        data = update.SerializeToString()
+        n = len(update.entities) + len(update.deletions)
+        if data.count(self._sec) != n or data.count(self._nsec) != n:
+            raise ValueError("scene placeholder timestamps are not unique in the encoding")
+        return data
+
     def message(self, key: int, time_ns: int) -> bytes:
-        update = self._cache.get(key)
-        if update is None:
-            update = self._cache[key] = self.build(key)
+        data = self._cache.get(key)
+        if data is None:
+            data = self._cache[key] = self._template(key)
         sec, nsec = divmod(int(time_ns), 1_000_000_000)
-        for ent in update.entities:
-            ent.timestamp.seconds, ent.timestamp.nanos = sec, nsec
-        for dl in update.deletions:
-            dl.timestamp.seconds, dl.timestamp.nanos = sec, nsec
-        return update.SerializeToString()
+        return data.replace(self._sec, padded_varint_bytes(sec)).replace(
+            self._nsec, padded_varint_bytes(nsec))

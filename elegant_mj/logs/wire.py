@@ -1,14 +1,16 @@
 """Fixed-layout protobuf payloads filled from numpy columns: the one hand-written piece.
 
-Why. foxglove-sdk's `Channel.log` takes about 1.3-1.6 us per message and the mcap package's
+Why. foxglove-sdk's `Channel.log` takes about 1.3-2.5 us per message and the mcap package's
 `Writer.add_message` about 6 us (measured from Python, see docs/FOXGLOVE.md "Cost"); building
-each message with the protobuf runtime costs another 3-12 us. A logged frame has three messages
-and the closed loop spends about 70 us per 50 Hz frame, so the encoding must cost well under a
-microsecond per message. A `Template` lays out one frame's messages once, field by field
-against their descriptors (so field numbers and types come from the schemas, not from this
-file), with every per-frame field at a fixed byte offset and width; `fill` then writes a whole
-trial of frames as a few strided numpy column writes. The bytes are ordinary protobuf (any
-decoder reads them) and are handed to the library's writer one message at a time.
+each message with the protobuf runtime costs another 3-12 us. A logged frame has three
+messages and the closed loop spends about 42 us of CPU per 50 Hz frame, so the encoding must
+cost well under a microsecond per message (it costs 0.35 us per frame).
+
+A `Template` lays out one frame's messages once, field by field against their descriptors (so
+field numbers and types come from the schemas, not from this file), with every per-frame field
+at a fixed byte offset and width; `fill` then writes a whole trial of frames as a few strided
+numpy column writes. The bytes are ordinary protobuf (any decoder reads them) and are handed to
+the library's writer one message at a time.
 """
 
 from __future__ import annotations
@@ -47,6 +49,11 @@ def padded_varint(values: np.ndarray) -> np.ndarray:
         out[:, i] = ((v >> np.uint64(7 * i)) & np.uint64(0x7F)) | np.uint64(0x80)
     out[:, 4] = (v >> np.uint64(28)) & np.uint64(0x7F)
     return out
+
+
+def padded_varint_bytes(v: int) -> bytes:
+    """One value as a 5-byte varint (pure Python: for single values numpy costs more)."""
+    return bytes([((v >> (7 * i)) & 0x7F) | 0x80 for i in range(4)] + [(v >> 28) & 0x7F])
 
 
 class Wire:
