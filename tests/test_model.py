@@ -31,7 +31,8 @@ def test_knee_coupling_keeps_foot_under_hip(cfg):
         mujoco.mj_forward(ph.model.ptr, d)
         foot = d.site("foot").xpos
         assert foot[0] == pytest.approx(0.0, abs=1e-9)
-        assert ph.foot_height() == pytest.approx(6 * 0.05 * (1 - np.cos(q)), abs=1e-9)
+        foot_z = ph.named.data.sensordata["foot_pos"][2]  # the MJCF sensor, by name
+        assert foot_z == pytest.approx(6 * 0.05 * (1 - np.cos(q)), abs=1e-9)
 
 
 def test_rangefinder_measures_distance_to_near_face(cfg, calibration):
@@ -40,8 +41,10 @@ def test_rangefinder_measures_distance_to_near_face(cfg, calibration):
         ph.reset_trial(d0)
         got = (ph.range() + ph.range_offset_m) / calibration.stride_m
         assert got == pytest.approx(d0, abs=1e-6)
-        assert ph.obstacle_distance() == pytest.approx(d0, abs=1e-9)
-    assert ph.foot_down()  # the trial starts in stance: foot-belt contact sensor
+        truth = (ph.data.qpos[ph.belt_qpos] + ph.near_local_m) / calibration.stride_m
+        assert truth == pytest.approx(d0, abs=1e-9)
+    # The trial starts in stance: the foot-belt contact sensor finds the contact.
+    assert ph.named.data.sensordata["foot_belt"][0] > 0
 
 
 def test_obstacle_geometry_follows_scale(cfg):

@@ -333,10 +333,8 @@ COMMANDS = {"learn": _cmd_learn, "experiment": _cmd_experiment, "reproduce": _cm
 def _quiet_mujoco_warnings() -> None:
     """dm_control logs MuJoCo's warnings through absl; a diverging run is reported once, as
     the one-line error, not also as a log record."""
-    try:
-        from absl import logging as absl_logging
-    except ImportError:  # pragma: no cover - absl comes with dm_control
-        return
+    from absl import logging as absl_logging  # absl comes with dm_control
+
     absl_logging.set_verbosity(absl_logging.ERROR)
 
 

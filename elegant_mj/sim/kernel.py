@@ -43,11 +43,6 @@ F_PP = 18
 F_KNEE = 19
 F_REFLEX = 20
 N_FIELDS = 21
-FIELD_NAMES = (
-    "t", "q", "qdot", "flex", "foot_z", "foot_down", "belt_x", "belt_v", "range", "lift",
-    "phase", "bl", "dbl", "cell", "lift_reflex", "obstacle_force", "obstacle_contact",
-    "distance", "pp_active", "knee", "reflex",
-)
 
 # Per-cycle record: the burst length that cycle used, Delta bl at its burst end, belt x at the
 # cycle's end.

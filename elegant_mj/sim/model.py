@@ -34,7 +34,6 @@ _CON_DATA = (1 << int(mujoco.mjtConDataField.mjCONDATA_FOUND)) | (
     1 << int(mujoco.mjtConDataField.mjCONDATA_FORCE)) | (
     1 << int(mujoco.mjtConDataField.mjCONDATA_DIST)) | (
     1 << int(mujoco.mjtConDataField.mjCONDATA_NORMAL))
-CONTACT_DIM = 8
 REDUCE_NETFORCE = 3
 REDUCE_MINDIST = 1
 

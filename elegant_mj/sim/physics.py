@@ -106,38 +106,7 @@ class LegPhysics(dm_mujoco.Physics):
         self.place_obstacle(d0_strides)
         self.after_reset()
 
-    # ---- named helpers ---------------------------------------------------------------------
-    @property
-    def sensordata(self) -> np.ndarray:
-        return self.data.sensordata
-
-    def hip_angle(self) -> float:
-        """Hip flexion q, rad (sensor `hip_q`)."""
-        return float(self.data.sensordata[self.idx[S.I_Q]])
-
-    def hip_velocity(self) -> float:
-        """Hip angular velocity dq/dt, rad/s (sensor `hip_qdot`)."""
-        return float(self.data.sensordata[self.idx[S.I_QDOT]])
-
-    def flex(self) -> float:
-        """Muscle activation Flex, rad of servo set-point (actuator `muscle` activation)."""
-        return float(self.data.act[0])
-
-    def flex_rate(self) -> float:
-        """dFlex/dt, 1/s, as MuJoCo's activation dynamics computed it."""
-        return float(self.data.act_dot[0])
-
-    def foot_height(self) -> float:
-        """Height of the foot point above the belt, m (sensor `foot_pos`, z)."""
-        return float(self.data.sensordata[self.idx[S.I_FOOT_Z]])
-
-    def foot_height_u(self) -> float:
-        return self.foot_height() / self.unit_m
-
-    def foot_down(self) -> bool:
-        """Stance: foot on the belt or on an obstacle's top (contact sensors)."""
-        return bool(S.foot_down(self.data.sensordata, self.idx, self.tp[S.TP_TOP_NZ]))
-
+    # ---- named helpers (the environment's obstacle force; the rangefinder, for tests) ------
     def range(self) -> float:
         """Rangefinder reading, m; -1 when nothing is in sight (sensor `range`)."""
         return float(self.data.sensordata[self.idx[S.I_RANGE]])
@@ -146,18 +115,6 @@ class LegPhysics(dm_mujoco.Physics):
         """(any foot or shank contact with an obstacle, total normal force in N)."""
         found, force = S.obstacle_contact(self.data.sensordata, self.idx)
         return bool(found), float(force)
-
-    def belt_position(self) -> float:
-        """Belt slide position, m (sensor `belt_x`)."""
-        return float(self.data.sensordata[self.idx[S.I_BELT_X]])
-
-    def belt_velocity(self) -> float:
-        """Belt velocity, m/s; negative moves obstacles toward the leg (sensor `belt_v`)."""
-        return float(self.data.sensordata[self.idx[S.I_BELT_V]])
-
-    def obstacle_distance(self) -> float:
-        """Signed distance from the foot to the first obstacle's near face, S (ground truth)."""
-        return (float(self.data.qpos[self.belt_qpos]) + self.near_local_m) / self.stride_m
 
     def diverged(self) -> str | None:
         """Name of the first MuJoCo instability warning raised so far, or None."""

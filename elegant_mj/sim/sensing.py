@@ -30,7 +30,6 @@ I_OBS0 = 8
 # Layout of one contact sensor's data: found, force (3, contact frame), dist, normal (3).
 C_FOUND = 0
 C_FORCE_N = 1
-C_DIST = 4
 C_NORMAL_Z = 7
 
 # Trial parameters tp.
