@@ -124,8 +124,9 @@ def test_resume_continues_identically(tmp_path, cfg, calibration):
     (tmp_path / "ahead" / "trials.jsonl").write_text("".join(lines[:5]))  # one line too many
     learn(c, tmp_path / "ahead", resume=True, calibration=calibration)
     assert (tmp_path / "ahead" / "trials.jsonl").read_text() == full
-    assert np.array_equal(np.load(tmp_path / "full" / "weights.npy"),
-                          np.load(tmp_path / "part" / "weights.npy"))
+    full_w = np.load(tmp_path / "full" / "weights.npy")
+    for resumed in ("part", "ahead"):
+        assert np.array_equal(np.load(tmp_path / resumed / "weights.npy"), full_w), resumed
 
 
 def test_model_export_command(tmp_path):
@@ -135,3 +136,55 @@ def test_model_export_command(tmp_path):
     assert r.returncode == 0, r.stderr
     m = mujoco.MjModel.from_xml_path(str(tmp_path / "s.xml"))
     assert m.geom("obstacle0").size[2] == pytest.approx(0.5 * 1.2 * 0.05)
+
+
+def _actions(parser):
+    import argparse
+
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for name, sub in action.choices.items():
+                for path, a in _actions(sub):
+                    yield f"{name} {path}", a
+        elif not isinstance(action, (argparse._HelpAction, argparse._VersionAction)):
+            yield action.dest, action
+
+
+def test_every_option_has_help_text():
+    from elegant_mj.cli.main import build_parser
+
+    seen = list(_actions(build_parser()))
+    assert len(seen) > 40
+    missing = [path for path, a in seen if not (a.help or "").strip()]
+    assert missing == []
+
+
+@pytest.mark.parametrize(("args", "seed"), [
+    (["--set", "run.seed=3"], 3),
+    (["--set", "run.seed=3", "--seed", "5"], 5),
+    ([], 0),
+])
+def test_rollout_seed_comes_from_the_configuration_unless_given(tmp_path, args, seed):
+    import tomllib
+
+    from elegant_mj.config import Config
+    from elegant_mj.sim.trial import d0_for_trial
+
+    out = tmp_path / "ro"
+    assert main(["rollout", "--policy", "cpg", "--episodes", "1", "--out", str(out),
+                 *args]) == 0
+    assert tomllib.loads((out / "config.toml").read_text())["run"]["seed"] == seed
+    rec = json.loads((out / "rollouts.jsonl").read_text().splitlines()[0])
+    assert rec["d0"] == pytest.approx(d0_for_trial(Config(), seed, 0))
+
+
+def test_experiment_passes_backend_and_address(tmp_path, monkeypatch):
+    from elegant_mj.experiments import registry
+
+    seen = {}
+    monkeypatch.setattr(registry, "run_experiment", lambda *a, **kw: seen.update(kw))
+    assert main(["experiment", "quick-learning", "--out", str(tmp_path / "e"), "--backend",
+                 "dask", "--address", "tcp://127.0.0.1:8786"]) == 0
+    assert (seen["backend"], seen["address"]) == ("dask", "tcp://127.0.0.1:8786")
+    assert main(["experiment", "quick-learning", "--out", str(tmp_path / "f")]) == 0
+    assert (seen["backend"], seen["address"]) == ("process", None)

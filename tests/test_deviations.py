@@ -5,15 +5,22 @@ from __future__ import annotations
 import copy
 import dataclasses
 
+import mujoco
 import numpy as np
 import pytest
 from elegant_mj.controllers import REFLEX_PP, ElegantStepper
+from elegant_mj.controllers import layout as L
+from elegant_mj.controllers.learning import learn as eq7
 
 from elegant_mj.config import Config, paper_preset
+from elegant_mj.sim import kernel as K
+from elegant_mj.sim import sensing as S
 from elegant_mj.sim.calibration import calibrate, params_for
+from elegant_mj.sim.model import build_model
 from elegant_mj.sim.params import stepper_params
+from elegant_mj.sim.physics import LegPhysics
 from elegant_mj.sim.runner import learn
-from elegant_mj.sim.trial import TrialRunner
+from elegant_mj.sim.trial import TrialRunner, d0_for_trial
 
 
 def test_paper_tau_flex_never_lets_the_foot_down():
@@ -69,14 +76,11 @@ def test_paper_learning_rate_freezes_the_weights(cfg, calibration):
     assert changes[cfg.controller.learning_rate] > 0.3
 
 
-def test_range_cells_cover_four_strides(cfg):
-    assert cfg.controller.n_cells * cfg.controller.cell_width == pytest.approx(4.0)
-
-
 def test_results_do_not_depend_on_the_physics_step(cfg):
-    """dt = 2 ms against 1 ms: the same stride (within 1 %), the same footfalls up to the first
-    contact (within 0.05 S), and the same error rate over a grid of starts (within 0.2).
-    Single trials near a window edge can flip; the statistics do not."""
+    """dt = 2 ms against 1 ms, over a grid of 11 starts. Measured: strides 61.60 and 62.20 mm
+    (0.96 % apart), the first two footfalls within 0.0022 S, and 1 start of 11 whose error
+    flips (0.64 against 0.73). At 4 ms the footfalls move by 0.23 S, far outside these bounds.
+    """
     out = {}
     for dt in (0.002, 0.001):
         c = copy.deepcopy(cfg)
@@ -87,11 +91,9 @@ def test_results_do_not_depend_on_the_physics_step(cfg):
     (s2, r2), (s1, r1) = out[0.002], out[0.001]
     assert s2 == pytest.approx(s1, rel=0.01)
     for a, b in zip(r2, r1, strict=True):
-        assert a.footfalls[0] == pytest.approx(b.footfalls[0], abs=0.05)
-        assert a.footfalls[1] == pytest.approx(b.footfalls[1], abs=0.05)
-    rate2 = np.mean([r.error for r in r2])
-    rate1 = np.mean([r.error for r in r1])
-    assert abs(rate2 - rate1) <= 0.2
+        assert a.footfalls[0] == pytest.approx(b.footfalls[0], abs=0.005)
+        assert a.footfalls[1] == pytest.approx(b.footfalls[1], abs=0.005)
+    assert sum(a.error != b.error for a, b in zip(r2, r1, strict=True)) <= 1
 
 
 def test_lift_reflex_default_widens_the_clearance_window(cfg):
@@ -131,3 +133,121 @@ def test_muscle_default_matches_the_papers_lift_to_foot_lag():
     literal = _lag_63(0.05, kinematic=False)
     assert abs(ours - paper) < 0.015
     assert literal - paper > 0.025
+
+
+def test_default_range_cells_cover_zero_to_four_strides():
+    """N = 40 cells of 0.1 S (the defaults): the encoder sees the obstacle from 4 S in."""
+    st = ElegantStepper(stepper_params(Config(), 0.7, 0.9, 1.1, stride_m=0.05,
+                                       range_offset_m=0.0))
+    cells = {}
+    for d in (0.05, 2.05, 3.95, 4.05, 6.5):
+        st.act({"range": d * 0.05, "foot_down": 1, "reflex": 0})
+        cells[d] = int(st.s[L.S_CELL])
+    assert cells == {0.05: 0, 2.05: 20, 3.95: 39, 4.05: -1, 6.5: -1}
+
+
+def test_larger_epsilon_spreads_the_change_over_eligible_cells():
+    """Eq. 7's factor (|w_i| + eps): after the first event has set w to one cell, ten pp events
+    with four equally eligible cells leave the other three with a share of the unit norm that
+    eps sets: tiny at the paper's 0.1 (the large weight soaks it up), large at 2.5."""
+    share = {}
+    for eps in (0.1, 2.5):
+        w = np.array([1.0, 0.0, 0.0, 0.0])
+        for _ in range(10):
+            eq7(w, np.full(4, 0.25), 1.0, 0.3, eps)
+        share[eps] = float(np.sum(w[1:] ** 2))
+    assert share[0.1] < 0.05
+    assert share[2.5] > 0.5
+
+
+def test_pp_response_targets_2_5_u_and_holds(calibration):
+    """The calibrated paw-placement Lift peaks at 2.5 u (above the largest box, 1.5 u), and the
+    response lasts 0.15 s, or to the end of the burst if that is later."""
+    assert calibration.pp_height_u == pytest.approx(2.5, abs=0.005)
+    st = ElegantStepper(_params())  # dt 0.01 s, bl = T_bl = 0.25, amp_pp 1.1
+    far = {"range": 1.0, "foot_down": 1, "reflex": 0}
+    for _ in range(50):  # to phi = 0.5: the burst is over
+        st.act(far)
+    held = [st.act({**far, "reflex": REFLEX_PP})[0]] + [st.act(far)[0] for _ in range(30)]
+    assert sum(x >= 1.1 for x in held) == 15  # 0.15 s of 0.01 s steps
+    assert held[15] == 0.0
+    st.reset()
+    for _ in range(5):  # phi = 0.05, in the burst
+        st.act(far)
+    held = [st.act({**far, "reflex": REFLEX_PP})[0]] + [st.act(far)[0] for _ in range(30)]
+    # Held to the burst's end (phi = bl = 0.25): 0.19 s from the pp at t = 0.05 s, not 0.15 s.
+    assert sum(x >= 1.1 for x in held) == 19
+
+
+def test_foot_is_a_sphere_of_0_04_u(cfg):
+    for unit in (cfg.model.unit_length, 0.1):
+        c = copy.deepcopy(cfg)
+        c.model.unit_length = unit
+        m = build_model(c)
+        g = m.geom("foot")
+        assert int(g.type[0]) == int(mujoco.mjtGeom.mjGEOM_SPHERE)
+        assert g.size[0] == pytest.approx(0.04 * unit)
+
+
+def test_stance_gate_is_foot_belt_or_foot_on_an_obstacle_top(cfg):
+    """g = 1 when the foot-belt sensor finds contact, or the foot's obstacle sensor finds one
+    whose normal is vertical (the top face); not against a face, not for the shank."""
+    ph = LegPhysics.build(cfg)
+    idx, top = ph.idx, ph.tp[S.TP_TOP_NZ]
+    sd = np.zeros_like(ph.data.sensordata)
+    foot, shank = idx[S.I_OBS0], idx[S.I_OBS0 + 1]
+
+    def down(**set_):
+        sd[:] = 0.0
+        for adr, v in set_.items():
+            sd[{"belt": idx[S.I_FOOT_BELT], "foot": foot, "shank": shank,
+                "foot_nz": foot + S.C_NORMAL_Z, "shank_nz": shank + S.C_NORMAL_Z}[adr]] = v
+        return S.foot_down(sd, idx, top)
+
+    assert down() == 0.0
+    assert down(belt=1.0) == 1.0
+    assert down(foot=1.0, foot_nz=1.0) == 1.0
+    assert down(foot=1.0, foot_nz=0.2) == 0.0  # the near face: a paw-placement, not stance
+    assert down(shank=1.0, shank_nz=1.0) == 0.0
+
+
+def test_stance_is_held_by_the_joint_limit_not_the_foot_belt_pair(cfg, calibration):
+    """Standing with Flex = 0 for 0.5 s: the foot-belt pair finds the contact but pushes with
+    about 0.1 N (measured 0.117 N), while the hip's joint limit carries the servo's preload
+    torque (measured 5.9 N m); a stiff pair would push with about 1e4 N."""
+    ph = LegPhysics.build(cfg, stride_m=calibration.stride_m)
+    ph.reset_trial(6.0)
+    m, d = ph.model.ptr, ph.data.ptr
+    force = []
+    for _ in range(250):
+        mujoco.mj_step(m, d)
+        force.append(d.sensordata[ph.idx[S.I_FOOT_BELT] + S.C_FORCE_N])
+    assert d.sensordata[ph.idx[S.I_FOOT_BELT] + S.C_FOUND] > 0
+    assert max(force) < 0.2
+    limit_torque = abs(d.qfrc_constraint[m.jnt_dofadr[m.joint("hip").id]])
+    assert 4.0 < limit_torque < 8.0
+    assert abs(d.qpos[ph.hip_qpos]) < 0.005
+
+
+def test_stalled_trial_ends_as_failed_after_three_cycles(cfg, calibration):
+    """Seed 0's trial 21 (the default run) stalls against the box: with stall_cycles = 3 it
+    ends "failed" after 3 cycles of unbroken obstacle contact (measured: 1501 contact steps).
+    Without the rule the same trial is not "failed": it frees itself 64 steps later and clears.
+    """
+    c = copy.deepcopy(cfg)
+    c.run.trials, c.run.seed = 20, 0
+    ws: list[np.ndarray] = []
+    learn(c, calibration=calibration, on_trial=lambda i, r, w: ws.append(w.copy()))
+    d0 = d0_for_trial(c, 0, 20)
+    out = {}
+    for stall in (c.trial.stall_cycles, 1000.0):
+        c2 = copy.deepcopy(c)
+        c2.trial.stall_cycles = stall
+        runner = TrialRunner(c2, params_for(c2, calibration), weights=ws[-1], log_every=1)
+        out[stall] = runner.run(d0)
+    failed, free = out[c.trial.stall_cycles], out[1000.0]
+    assert failed.outcome == "failed"
+    n = round(c.trial.stall_cycles * c.controller.period / c.model.timestep)
+    f = failed.frames
+    assert f is not None and f[-n:, K.F_OBS_FOUND].min() == 1.0
+    assert free.outcome != "failed" and free.physics_steps > failed.physics_steps

@@ -6,26 +6,41 @@ from __future__ import annotations
 import copy
 
 import numpy as np
+import pytest
 
 from elegant_mj.sim import kernel as K
 from elegant_mj.sim.calibration import params_for
 from elegant_mj.sim.runner import learn
 from elegant_mj.sim.trial import TrialRunner, d0_for_trial
 
+# Untrained starts at scale 1.2 (measured, w = 0): 6.0-6.3 S and 6.7-7.0 S meet the obstacle,
+# 6.4-6.6 S clear it without a touch.
+HITS = (6.0, 6.1, 6.2, 6.3, 6.7, 6.8, 6.9, 7.0)
+CLEAN = (6.4, 6.5, 6.6)
 
-def test_untrained_leg_hits_obstacle_and_fires_reflex(cfg, params):
-    runner = TrialRunner(cfg, params, log_every=1)
-    hits = 0
-    for d0 in np.linspace(6.0, 7.0, 8):
-        res = runner.run(float(d0))
-        f = res.frames
-        if res.error:
-            hits += 1
-            # The reflex was fired by a real contact: the sensor saw force on the obstacle.
-            assert f[:, K.F_OBS_FOUND].max() == 1.0
-            assert f[:, K.F_OBS_FORCE].max() > 0.0
-            assert {r["kind"] for r in res.reflexes} <= {"pp", "pe"}
-    assert hits >= 4  # most untrained approaches at scale 1.2 meet the obstacle
+
+@pytest.mark.parametrize("d0", HITS)
+def test_untrained_leg_hits_obstacle_and_fires_reflex(cfg, params, d0):
+    """Every reflex is fired by a real contact: at its time step the obstacle's contact sensor
+    finds the foot or shank and reads a normal force."""
+    res = TrialRunner(cfg, params, log_every=1).run(d0)
+    f = res.frames
+    assert f is not None and res.error
+    assert {r["kind"] for r in res.reflexes} <= {"pp", "pe"}
+    for ev in res.reflexes:
+        i = int(np.argmin(np.abs(f[:, K.F_TIME] - ev["t"])))
+        assert f[i, K.F_TIME] == pytest.approx(ev["t"], abs=1e-6)
+        assert f[i, K.F_OBS_FOUND] == 1.0
+        assert f[i, K.F_OBS_FORCE] > 0.0
+
+
+@pytest.mark.parametrize("d0", CLEAN)
+def test_untrained_clean_clear_has_no_contact_at_all(cfg, params, d0):
+    res = TrialRunner(cfg, params, log_every=1).run(d0)
+    f = res.frames
+    assert f is not None
+    assert res.outcome == "cleared" and not res.error
+    assert f[:, K.F_OBS_FOUND].max() == 0.0 and f[:, K.F_OBS_FORCE].max() == 0.0
 
 
 def test_trained_leg_clears_without_contact(cfg, calibration, tmp_path):

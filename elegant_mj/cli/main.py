@@ -39,6 +39,14 @@ def _config_args(p: argparse.ArgumentParser) -> None:
                    help="override one field, e.g. --set controller.epsilon=0.5 (repeatable)")
 
 
+def _backend_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--backend", choices=["process", "dask"], default="process",
+                   help="process: a local process pool; dask: a Dask cluster "
+                        "(needs the dask extra; default: %(default)s)")
+    p.add_argument("--address", metavar="tcp://HOST:PORT",
+                   help="Dask scheduler to use with --backend dask (default: a local cluster)")
+
+
 def _resolve(args: argparse.Namespace, base: Config | None = None, **fields: object) -> Config:
     """Preset (or `base`), TOML file, `--set`, then the command's own flags; validated."""
     if base is not None:
@@ -108,20 +116,27 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scale", type=_float, help="obstacle scale, 0.2-1.5 (trial.scale)")
     p.add_argument("--trials", type=_int, help="number of trials (run.trials)")
     p.add_argument("--seed", type=_int, help="seed (run.seed)")
-    p.add_argument("--out", required=True, metavar="DIR")
+    p.add_argument("--out", required=True, metavar="DIR",
+                   help="run directory: config.toml, calibration.json, trials.jsonl, weights.npy")
     p.add_argument("--weights", metavar="FILE.npy", help="start from these weights")
-    p.add_argument("--resume", action="store_true", help="continue the run in DIR")
+    p.add_argument("--resume", action="store_true",
+                   help="continue the run in DIR from its last finished trial")
     p.add_argument("--mcap", action="store_true", help="write an MCAP log (log.mcap)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     _config_args(p)
 
     p = sub.add_parser("experiment", help="one of the paper's experiments")
-    p.add_argument("name", choices=["quick-learning", "footstep-variance", "weights-vs-size"])
-    p.add_argument("--seeds", type=_int, default=10)
-    p.add_argument("--trials", type=_int)
-    p.add_argument("--out", required=True, metavar="DIR")
+    p.add_argument("name", choices=["quick-learning", "footstep-variance", "weights-vs-size"],
+                   help="experiment 1, 2 or 3 of the paper")
+    p.add_argument("--seeds", type=_int, default=10,
+                   help="learning runs, seeds 0..N-1 (default: %(default)s)")
+    p.add_argument("--trials", type=_int, help="trials per learning run (run.trials)")
+    p.add_argument("--out", required=True, metavar="DIR",
+                   help="experiment directory: one subdirectory per run, summary.json")
     p.add_argument("--workers", type=_int, help="worker processes (default: all cores)")
-    p.add_argument("--resume", action="store_true")
+    _backend_args(p)
+    p.add_argument("--resume", action="store_true",
+                   help="keep the finished runs in DIR and do only the missing ones")
     p.add_argument("--mcap", action="store_true", help="write an MCAP log per run")
     _config_args(p)
 
@@ -129,24 +144,26 @@ def build_parser() -> argparse.ArgumentParser:
     g = p.add_mutually_exclusive_group()
     g.add_argument("--quick", action="store_true", help="small sizes (default)")
     g.add_argument("--full", action="store_true", help="the paper's sizes")
-    p.add_argument("--out", default="runs/reproduce", metavar="DIR")
-    p.add_argument("--workers", type=_int)
-    p.add_argument("--backend", choices=["process", "dask"], default="process")
-    p.add_argument("--address", help="Dask scheduler address, e.g. tcp://host:8786")
-    p.add_argument("--resume", action="store_true")
+    p.add_argument("--out", default="runs/reproduce", metavar="DIR",
+                   help="output directory: the experiments, figures and REPORT.md "
+                        "(default: %(default)s)")
+    p.add_argument("--workers", type=_int, help="worker processes (default: all cores)")
+    _backend_args(p)
+    p.add_argument("--resume", action="store_true",
+                   help="keep the finished runs in DIR and do only the missing ones")
     p.add_argument("--extended", action="store_true",
                    help="also run the three studies beyond the paper (gating, course, noise)")
     _config_args(p)
 
     p = sub.add_parser("study", help="a study beyond the paper: gating, course or noise")
-    p.add_argument("name", choices=["gating", "course", "noise"])
+    p.add_argument("name", choices=["gating", "course", "noise"], help="which study")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--quick", action="store_true", help="small sizes, about a minute (default)")
     g.add_argument("--full", action="store_true", help="10 seeds, the study's full sizes")
-    p.add_argument("--out", required=True, metavar="DIR")
+    p.add_argument("--out", required=True, metavar="DIR",
+                   help="study directory: its runs, tables and report")
     p.add_argument("--workers", type=_int, help="worker processes (default: all cores)")
-    p.add_argument("--backend", choices=["process", "dask"], default="process")
-    p.add_argument("--address", help="Dask scheduler address, e.g. tcp://host:8786")
+    _backend_args(p)
     p.add_argument("--resume", action="store_true", help="skip the runs already finished")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     _config_args(p)
@@ -154,24 +171,32 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("model", help="model utilities")
     msub = p.add_subparsers(dest="model_command", required=True, parser_class=_Parser)
     e = msub.add_parser("export", help="write the compiled scene as one MJCF file")
-    e.add_argument("path", metavar="PATH.xml")
-    e.add_argument("--scale", type=_float)
+    e.add_argument("path", metavar="PATH.xml", help="file to write")
+    e.add_argument("--scale", type=_float, help="obstacle scale, 0.2-1.5 (trial.scale)")
     _config_args(e)
 
     p = sub.add_parser("bench", help="print throughput figures as JSON")
-    p.add_argument("--repeats", type=_int, default=5)
+    p.add_argument("--repeats", type=_int, default=5,
+                   help="interleaved repeats; medians are reported (default: %(default)s)")
     p.add_argument("--trials", type=_int, default=10, help="trials per closed-loop repeat")
     _config_args(p)
 
     p = sub.add_parser("rollout", help="headless rollouts through dm_control")
-    p.add_argument("--policy", choices=["elegant", "cpg", "random"], default="elegant")
-    p.add_argument("--episodes", type=_int, default=1)
-    p.add_argument("--scale", type=_float)
-    p.add_argument("--seed", type=_int, default=0)
-    p.add_argument("--weights", metavar="FILE.npy")
-    p.add_argument("--out", metavar="DIR")
-    p.add_argument("--video", metavar="FILE.mp4")
-    p.add_argument("--mcap", action="store_true")
+    p.add_argument("--policy", choices=["elegant", "cpg", "random"], default="elegant",
+                   help="elegant: the learning controller; cpg: it with frozen zero weights; "
+                        "random: uniform Lift (default: %(default)s)")
+    p.add_argument("--episodes", type=_int, default=1,
+                   help="episodes (trials) to run (default: %(default)s)")
+    p.add_argument("--scale", type=_float, help="obstacle scale, 0.2-1.5 (trial.scale)")
+    p.add_argument("--seed", type=_int,
+                   help="seed of start distances, noise and the random policy (run.seed; "
+                        "default: the configuration's)")
+    p.add_argument("--weights", metavar="FILE.npy", help="start the elegant policy from these")
+    p.add_argument("--out", metavar="DIR",
+                   help="write config.toml, rollouts.jsonl and weights.npy here")
+    p.add_argument("--video", metavar="FILE.mp4",
+                   help="record the side camera offscreen (needs the video extra)")
+    p.add_argument("--mcap", action="store_true", help="write DIR/log.mcap (needs --out)")
     _config_args(p)
 
     p = sub.add_parser("compare", help="BLN, CMA-ES and PPO learning the same task")
@@ -190,10 +215,10 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("log", help="MCAP log utilities")
     lsub = p.add_subparsers(dest="log_command", required=True, parser_class=_Parser)
     i = lsub.add_parser("info", help="topics, counts, time range, trials and reflexes")
-    i.add_argument("file")
+    i.add_argument("file", help="an MCAP log (log.mcap)")
     r = lsub.add_parser("recover", help="rewrite a truncated MCAP file into a valid one")
-    r.add_argument("input")
-    r.add_argument("output")
+    r.add_argument("input", help="the truncated log")
+    r.add_argument("output", help="where to write the recovered log")
     return ap
 
 
@@ -241,7 +266,8 @@ def _cmd_experiment(args: argparse.Namespace) -> None:
     if args.mcap:
         cfg.log.mcap = True
     registry.run_experiment(args.name, cfg, out, seeds=args.seeds,
-                            workers=_workers(args.workers), resume=args.resume, mcap=args.mcap)
+                            workers=_workers(args.workers), resume=args.resume, mcap=args.mcap,
+                            backend=args.backend, address=args.address)
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> None:
@@ -304,7 +330,9 @@ def _cmd_rollout(args: argparse.Namespace) -> None:
         check_out_dir(args.out)
     if args.video is not None:
         check_out_file(args.video, "--video")
-    cfg = _resolve(args, **{"trial.scale": args.scale})
+    # --seed, if given, sets run.seed; otherwise run.seed from --config/--set/the preset.
+    cfg = _resolve(args, **{"trial.scale": args.scale, "run.seed": args.seed})
+    args.seed = cfg.run.seed
     rollout_command(cfg, args)
 
 
