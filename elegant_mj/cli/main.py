@@ -267,7 +267,7 @@ def _cmd_experiment(args: argparse.Namespace) -> None:
         cfg.log.mcap = True
     registry.run_experiment(args.name, cfg, out, seeds=args.seeds,
                             workers=_workers(args.workers), resume=args.resume, mcap=args.mcap,
-                            backend=args.backend, address=args.address)
+                            backend=args.backend, address=_address(args))
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> None:
@@ -330,6 +330,8 @@ def _cmd_rollout(args: argparse.Namespace) -> None:
         check_out_dir(args.out)
     if args.video is not None:
         check_out_file(args.video, "--video")
+    if args.seed is not None and args.seed < 0:
+        raise ConfigError(f"--seed must be an integer >= 0, got {args.seed}")
     # --seed, if given, sets run.seed; otherwise run.seed from --config/--set/the preset.
     cfg = _resolve(args, **{"trial.scale": args.scale, "run.seed": args.seed})
     args.seed = cfg.run.seed

@@ -116,6 +116,10 @@ class LegPhysics(dm_mujoco.Physics):
         found, force = S.obstacle_contact(self.data.sensordata, self.idx)
         return bool(found), float(force)
 
+    def belt_position(self) -> float:
+        """Belt slide position, m (sensor `belt_x`)."""
+        return float(self.data.sensordata[self.idx[S.I_BELT_X]])
+
     def diverged(self) -> str | None:
         """Name of the first MuJoCo instability warning raised so far, or None."""
         import mujoco
