@@ -2,15 +2,25 @@
 
 Dask is the optional extra `elegant-mj[dask]`; it is imported only when this backend is used.
 Each unit builds its MuJoCo model inside the worker (`run_unit` does), so only the plain-dict
-spec travels. Results are files in the unit's directory, so the workers of a remote cluster
-must see the client's output directory at the same (absolute) path, e.g. a shared filesystem.
+spec (with the client's calibration) travels there.
+
+Results are shipped back to the client: a worker runs its unit in a scratch directory of its
+own machine and returns the unit's files, which the client writes into the output directory.
+So the workers need no shared filesystem, and the client is the only writer of the output
+directory (a worker that dies, or outlives a killed client, cannot touch it). A retried unit
+on the same machine resumes from its scratch directory; on another machine it starts over,
+which gives the same result (runs are deterministic).
 """
 
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import logging
 import os
+import shutil
+import tempfile
+import uuid
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -71,7 +81,38 @@ def _client(dd: Any, workers: int | None, address: str | None) -> Iterator[Any]:
     with dd.LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
                          processes=True, dashboard_address=":0",
                          silence_logs=logging.WARNING) as cluster, dd.Client(cluster) as client:
+        # Its worker processes end with this process, also after a kill -9: Dask sees to that
+        # itself (tests/test_worker_lifetime.py checks it), unlike a ProcessPoolExecutor.
         yield client
+
+
+def scratch_dir(spec: dict[str, Any], token: str) -> Path:
+    """A unit's directory on the worker's machine, the same for every retry of one batch."""
+    key = hashlib.sha256(f"{token}\0{spec['dir']}".encode()).hexdigest()[:20]
+    return Path(tempfile.gettempdir()) / "elegant_mj-units" / key
+
+
+def run_shipped(spec: dict[str, Any], fn: UnitFn, token: str) -> dict[str, Any]:
+    """On a worker: run the unit in a scratch directory; return its result and its files."""
+    scratch = scratch_dir(spec, token)
+    scratch.mkdir(parents=True, exist_ok=True)
+    result = fn({**spec, "dir": str(scratch)})
+    files = {p.relative_to(scratch).as_posix(): p.read_bytes()
+             for p in sorted(scratch.rglob("*")) if p.is_file()}
+    shutil.rmtree(scratch, ignore_errors=True)
+    return {"result": result, "files": files}
+
+
+def write_back(spec: dict[str, Any], files: dict[str, bytes]) -> None:
+    """Write a unit's shipped files into its directory, each atomically, `unit.json` (which
+    marks the unit finished) last."""
+    d = Path(spec["dir"])
+    for name in sorted(files, key=lambda n: n == "unit.json"):
+        path = d / name
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(path.name + ".shipped")
+        tmp.write_bytes(files[name])
+        os.replace(tmp, path)
 
 
 def _absolute(spec: dict[str, Any]) -> dict[str, Any]:
@@ -81,8 +122,9 @@ def _absolute(spec: dict[str, Any]) -> dict[str, Any]:
 
 def run_on_dask(todo: list[dict[str, Any]], workers: int | None = None,
                 address: str | None = None, desc: str = "runs", progress: bool = True,
-                fn: UnitFn = run_unit, retries: int = RETRIES) -> None:
-    """Run every spec of `todo` as one Dask task; return when all have finished.
+                fn: UnitFn = run_unit, retries: int = RETRIES) -> list[dict[str, Any]]:
+    """Run every spec of `todo` as one Dask task; return what `fn` returned, in order of
+    completion, when all have finished (their files written into their directories).
 
     Every unit is waited for even after one fails, so that all that can finish are saved
     for `--resume`; then the first failure is raised.
@@ -91,16 +133,23 @@ def run_on_dask(todo: list[dict[str, Any]], workers: int | None = None,
     from tqdm import tqdm
 
     specs = [_absolute(s) for s in todo]
+    token = uuid.uuid4().hex
     failures: list[tuple[str, BaseException]] = []
+    done: list[dict[str, Any]] = []
     with _quiet_dask(), _client(dd, workers, address) as client:
         bar = tqdm(total=len(specs), desc=f"{desc} (dask)", unit="run", disable=not progress,
                    dynamic_ncols=True)
         try:
-            futures = {client.submit(fn, s, pure=False, retries=retries): s for s in specs}
+            futures = {client.submit(run_shipped, s, fn, token, pure=False, retries=retries,
+                                     key=f"unit-{s['name']}-{token[:8]}-{i}"): s
+                       for i, s in enumerate(specs)}
             for fut in dd.as_completed(futures):
-                name = futures[fut]["name"]
+                spec = futures[fut]
+                name = spec["name"]
                 try:
-                    fut.result()
+                    shipped = fut.result()
+                    write_back(spec, shipped["files"])
+                    done.append(shipped["result"])
                 except dd.KilledWorker:
                     failures.append((name, SimulationError(
                         f"Dask workers died repeatedly while running {name}; finished runs are "
@@ -119,6 +168,7 @@ def run_on_dask(todo: list[dict[str, Any]], workers: int | None = None,
                               "continue with --resume") from exc
     missing = [s["dir"] for s in specs if not is_finished(s)]
     if missing:
-        raise ConfigError(f"the Dask workers finished but {missing[0]} (and {len(missing) - 1} "
-                          "more) is not on this machine: a remote cluster needs the output "
-                          "directory on a filesystem shared at the same path")
+        raise SimulationError(f"the Dask workers finished but {missing[0]} (and "
+                              f"{len(missing) - 1} more) holds no finished unit; continue "
+                              "with --resume")
+    return done

@@ -154,7 +154,8 @@ def reproduce(cfg: Config, out: Path, full: bool = False, workers: int | None = 
     from elegant_mj.experiments import footstep_variance as E2
     from elegant_mj.experiments import quick_learning as E1
     from elegant_mj.experiments import weights_size as E3
-    from elegant_mj.experiments.units import is_finished, run_units
+    from elegant_mj.experiments.batch import run_units
+    from elegant_mj.experiments.units import is_finished
     from tqdm import tqdm
 
     from elegant_mj.sim.calibration import calibrate

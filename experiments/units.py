@@ -10,9 +10,11 @@ from __future__ import annotations
 
 import copy
 import json
+import os
+import socket
+import time
 import tomllib
 from collections.abc import Callable, Mapping
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any
 
@@ -61,15 +63,69 @@ def config_of(spec: dict[str, Any]) -> Config:
     return validate(cfg)
 
 
+UnitFn = Callable[[dict[str, Any]], dict[str, Any]]
+_READY: set[int] = set()
+
+
+def _ready_s(cfg: Config, cal: Any) -> float:
+    """Seconds to get the compiled loop ready in this process (load or compile), once."""
+    if os.getpid() in _READY:
+        return 0.0
+    from elegant_mj.sim.calibration import params_for
+    from elegant_mj.sim.trial import TrialRunner
+
+    t = time.perf_counter()
+    params = params_for(cfg, cal)
+    params.learn = False
+    TrialRunner(cfg, params).run(cfg.trial.d0_min, max_steps=1)
+    _READY.add(os.getpid())
+    return time.perf_counter() - t
+
+
+def _calibration(cfg: Config, spec: dict[str, Any]) -> Any:
+    """The calibration the client computed and shipped with the spec, if it is this
+    configuration's; else this machine's cached (or a fresh) one."""
+    from elegant_mj.config import physics_key
+    from elegant_mj.sim.calibration import Calibration, calibrate
+
+    shipped = spec.get("calibration")
+    if shipped and shipped.get("key") == physics_key(cfg):
+        return Calibration(**shipped)
+    return calibrate(cfg)
+
+
+def with_calibrations(specs: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The specs, each carrying its calibration, computed (or read from the cache) here once
+    per physics key: no worker, local or remote, calibrates again."""
+    from elegant_mj.config import physics_key
+    from elegant_mj.sim.calibration import calibrate
+
+    cals: dict[str, dict[str, Any]] = {}
+    out = []
+    for s in specs:
+        cfg = config_of(s)
+        key = physics_key(cfg)
+        if key not in cals:
+            cals[key] = calibrate(cfg).to_dict()
+        out.append({**s, "calibration": cals[key]})
+    return out
+
+
 def run_unit(spec: dict[str, Any]) -> dict[str, Any]:
-    """Run one unit in this process; returns its summary (also written to `unit.json`)."""
+    """Run one unit in this process; returns its summary (also written to `unit.json`) and,
+    under "timing", where its seconds went (not written: it differs from run to run)."""
     import numpy as np
 
     from elegant_mj.logs.run_logger import optional_logger
     from elegant_mj.sim.runner import learn
     from elegant_mj.sim.trial import TrialRunner, d0_for_trial
 
+    t_start = time.time()
+    t0 = time.perf_counter()
     cfg = config_of(spec)
+    cal = _calibration(cfg, spec)
+    t_cal = time.perf_counter() - t0
+    t_ready = _ready_s(cfg, cal)
     out = Path(spec["dir"])
     snaps = [int(t) for t in spec.get("snapshots", [])]
 
@@ -80,24 +136,25 @@ def run_unit(spec: dict[str, Any]) -> dict[str, Any]:
             tmp.replace(out / _snapshot(trial))
 
     with optional_logger(cfg, out / "log.mcap") as logger:  # `experiment --mcap`: one per run
-        summary = learn(cfg, out, resume=True, logger=logger, on_trial=keep_snapshot)
+        summary = learn(cfg, out, resume=True, logger=logger, on_trial=keep_snapshot,
+                        calibration=cal)
     if not all((out / _snapshot(t)).exists() for t in snaps):
         # Killed between a snapshot trial's checkpoint and its snapshot (or resumed from a run
         # without snapshots): the weights after that trial are gone, so run it again whole.
         for name in _RUN_FILES:
             (out / name).unlink(missing_ok=True)
-        summary = learn(cfg, out, resume=False, on_trial=keep_snapshot)
+        summary = learn(cfg, out, resume=False, on_trial=keep_snapshot, calibration=cal)
     result: dict[str, Any] = {"name": spec["name"], "summary": summary.to_dict()}
     n_post = int(spec.get("post_trials", 0))
+    lines: list[str] = []
     if n_post:
-        from elegant_mj.sim.calibration import calibrate, params_for
+        from elegant_mj.sim.calibration import params_for
 
         w = np.load(out / "weights.npy")
-        params = params_for(cfg, calibrate(cfg))
+        params = params_for(cfg, cal)
         params.learn = False
         runner = TrialRunner(cfg, params, weights=w, seed=cfg.run.seed + 1_000_003)
         runner.stepper.trials_started = cfg.run.trials
-        lines = []
         for i in range(n_post):
             res = runner.run(d0_for_trial(cfg, cfg.run.seed + 1_000_003, i))
             lines.append(json.dumps(res.record(i + 1)))
@@ -109,6 +166,11 @@ def run_unit(spec: dict[str, Any]) -> dict[str, Any]:
     tmp = out / "unit.json.tmp"
     tmp.write_text(json.dumps(result, indent=2))
     tmp.replace(out / "unit.json")
+    post_steps = sum(json.loads(x)["physics_steps"] for x in lines)
+    result["timing"] = {"start": t_start, "end": time.time(), "pid": os.getpid(),
+                        "host": socket.gethostname(), "calibration_s": round(t_cal, 4),
+                        "compile_s": round(t_ready, 4),
+                        "physics_steps": int(summary.physics_steps) + post_steps}
     return result
 
 
@@ -120,7 +182,7 @@ def load_unit(spec: dict[str, Any]) -> dict[str, Any]:
 _RUN_FILES = ("unit.json", "post.jsonl", *RUN_FILES)
 
 
-def _clear_stale(spec: dict[str, Any], resume: bool) -> None:
+def clear_stale(spec: dict[str, Any], resume: bool) -> None:
     """Make a unit start from scratch unless its directory holds a prefix of this very run.
 
     `learn(..., resume=True)` inside `run_unit` continues whatever `trials.jsonl` it finds, so
@@ -150,68 +212,8 @@ def _same_but_trials(saved: Any, config: dict[str, Any]) -> bool:
     return a == b
 
 
-UnitFn = Callable[[dict[str, Any]], dict[str, Any]]
-
-
-def run_units(specs: list[dict[str, Any]], workers: int | None = None, resume: bool = True,
-              backend: str = "process", address: str | None = None, desc: str = "runs",
-              progress: bool = True, fn: UnitFn = run_unit) -> list[dict[str, Any]]:
-    """Run every unfinished unit; return all units' results in the order of `specs`.
-
-    `fn` runs one unit (default `run_unit`); tests pass a stand-in to simulate crashes.
-    """
-    todo = [s for s in specs if not (resume and is_finished(s))]
+def check_unit_files(spec: dict[str, Any]) -> None:
+    """Refuse (with a clear error) a unit directory whose run files cannot be used."""
     from elegant_mj.sim.run_files import ALL_FILES, check_run_files
 
-    for s in todo:  # all checked before any unit is cleared or run
-        check_run_files(Path(s["dir"]), (*_RUN_FILES, *ALL_FILES, "log.mcap.prev"))
-    for s in todo:
-        _clear_stale(s, resume)
-    if todo:
-        if backend == "dask":
-            from elegant_mj.experiments.dask_backend import run_on_dask
-
-            run_on_dask(todo, workers=workers, address=address, desc=desc, progress=progress,
-                        fn=fn)
-        elif backend == "process":
-            _run_on_processes(todo, workers, desc, progress, fn)
-        else:
-            from elegant_mj.errors import ConfigError
-
-            raise ConfigError(f"unknown backend {backend!r} (choose process or dask)")
-    return [load_unit(s) for s in specs]
-
-
-def _run_on_processes(todo: list[dict[str, Any]], workers: int | None, desc: str,
-                      progress: bool, fn: UnitFn = run_unit) -> None:
-    from concurrent.futures.process import BrokenProcessPool
-
-    from tqdm import tqdm
-
-    from elegant_mj.errors import SimulationError
-
-    bar = tqdm(total=len(todo), desc=desc, unit="run", disable=not progress, dynamic_ncols=True)
-    done = 0
-    ex = ProcessPoolExecutor(max_workers=workers)
-    try:
-        futures = {ex.submit(fn, s): s for s in todo}
-        for fut in as_completed(futures):
-            try:
-                fut.result()
-            except BrokenProcessPool:
-                # The pool cannot tell which unit's process died; every unfinished unit
-                # fails with it, so name the count, not a culprit.
-                raise SimulationError(
-                    f"a worker process died (killed, out of memory or a crash in native "
-                    f"code) with {len(todo) - done} of {len(todo)} runs unfinished; "
-                    f"finished runs are saved, continue with --resume") from None
-            done += 1
-            bar.update(1)
-    except BaseException:
-        # On an error or an interrupt, drop the queued units at once (the default shutdown
-        # would run them all first); running ones finish and are saved for --resume.
-        ex.shutdown(wait=True, cancel_futures=True)
-        raise
-    finally:
-        ex.shutdown(wait=True)
-        bar.close()
+    check_run_files(Path(spec["dir"]), (*_RUN_FILES, *ALL_FILES, "log.mcap.prev"))

@@ -21,7 +21,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
-from elegant_mj.experiments.units import run_units, unit_spec
+from elegant_mj.experiments.batch import run_units
+from elegant_mj.experiments.units import unit_spec
 from elegant_mj.experiments.zones import BROAD_RUN, CENTRES, HALF_WINDOW, ZERO_W, zero_zones
 
 from elegant_mj.config import Config, save_toml

@@ -16,9 +16,10 @@ from typing import Any
 import numpy as np
 import pytest
 from elegant_mj.experiments import report as R
+from elegant_mj.experiments.batch import run_units
 from elegant_mj.experiments.footstep_variance import bin_sds
 from elegant_mj.experiments.reproduce import SIZES_ENV, resolve_sizes
-from elegant_mj.experiments.units import is_finished, run_units
+from elegant_mj.experiments.units import is_finished
 
 from elegant_mj.errors import ConfigError, SimulationError
 

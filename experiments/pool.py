@@ -1,0 +1,53 @@
+"""The process backend: one pool of worker processes for a whole batch of units.
+
+The workers are forked once and live for the batch (the imports and the compiled loop come
+with the fork; nothing is re-imported per unit), and they die with the process that started
+them (`lifeline`).
+"""
+
+from __future__ import annotations
+
+import os
+from concurrent.futures import Future, ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
+from typing import Any
+
+from elegant_mj.experiments.lifeline import die_with_parent
+from elegant_mj.experiments.units import UnitFn, run_unit
+
+from elegant_mj.errors import SimulationError
+
+
+def run_on_processes(todo: list[dict[str, Any]], workers: int | None, desc: str = "runs",
+                     progress: bool = True, fn: UnitFn = run_unit) -> list[dict[str, Any]]:
+    """Run every spec of `todo` on a process pool; return what `fn` returned, in order of
+    completion. Raises SimulationError if a worker process dies."""
+    from tqdm import tqdm
+
+    bar = tqdm(total=len(todo), desc=desc, unit="run", disable=not progress, dynamic_ncols=True)
+    done: list[dict[str, Any]] = []
+    ex = ProcessPoolExecutor(max_workers=workers, initializer=die_with_parent,
+                             initargs=(os.getpid(),))
+    try:
+        futures: dict[Future[dict[str, Any]], dict[str, Any]] = {
+            ex.submit(fn, s): s for s in todo}
+        for fut in as_completed(futures):
+            try:
+                done.append(fut.result())
+            except BrokenProcessPool:
+                # The pool cannot tell which unit's process died; every unfinished unit
+                # fails with it, so name the count, not a culprit.
+                raise SimulationError(
+                    f"a worker process died (killed, out of memory or a crash in native "
+                    f"code) with {len(todo) - len(done)} of {len(todo)} runs unfinished; "
+                    f"finished runs are saved, continue with --resume") from None
+            bar.update(1)
+    except BaseException:
+        # On an error or an interrupt, drop the queued units at once (the default shutdown
+        # would run them all first); running ones finish and are saved for --resume.
+        ex.shutdown(wait=True, cancel_futures=True)
+        raise
+    finally:
+        ex.shutdown(wait=True)
+        bar.close()
+    return done
