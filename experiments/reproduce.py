@@ -172,9 +172,12 @@ def reproduce(cfg: Config, out: Path, full: bool = False, workers: int | None = 
     out.mkdir(parents=True, exist_ok=True)
     save_toml(cfg, out / "config.toml")
     write_text_atomic(out / SIZES_FILE, json.dumps(sz, indent=2, sort_keys=True) + "\n")
-    calibrate(cfg)  # once, before the workers, so that they share the cached calibration
+    t_c = time.perf_counter()
+    calibrate(cfg)  # once, before the workers; each unit carries it to its worker
+    t_cal = time.perf_counter() - t_c
     if backend == "process":
         _warm_up(cfg)
+    t_warm = time.perf_counter() - t_c - t_cal
 
     z1, z2, z3 = sz["quick_learning"], sz["footstep_variance"], sz["weights_size"]
     c1 = _with(cfg, z1["trials"], EXP1_SCALE)
@@ -190,8 +193,11 @@ def reproduce(cfg: Config, out: Path, full: bool = False, workers: int | None = 
     # Longest runs first, so that the pool does not end waiting on one long straggler.
     by_cost = sorted(specs, key=lambda u: u["config"]["run"]["trials"] + u["post_trials"],
                      reverse=True)
+    timings: list[dict[str, Any]] = []
+    batch_start = time.time()
     run_units(by_cost, workers=workers, resume=resume, backend=backend, address=address,
-              desc="reproduce: learning runs", progress=progress)
+              desc="reproduce: learning runs", progress=progress, timings=timings)
+    batch_end = time.time()
     t_units = time.perf_counter() - t0
 
     # Every unit is finished now: the experiments' own `run` only analyses (resume=True).
@@ -226,7 +232,9 @@ def reproduce(cfg: Config, out: Path, full: bool = False, workers: int | None = 
     wall = time.perf_counter() - t0
     (out / "timing.json").write_text(json.dumps(
         {"wall_s": round(wall, 2), "learning_runs_s": round(t_units, 2), "backend": backend,
-         "workers": workers, "resumed": resume}, indent=2) + "\n")
+         "workers": workers, "resumed": resume, "calibration_s": round(t_cal, 3),
+         "warm_up_s": round(t_warm, 3), "batch_start": batch_start, "batch_end": batch_end,
+         "units": timings}, indent=2) + "\n")
     if progress:
         print(f"reproduce: {len(specs)} learning runs ({n_todo} run now), {wall:.0f} s; "
               f"report in {out / 'REPORT.md'}")

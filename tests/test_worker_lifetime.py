@@ -51,8 +51,8 @@ def _alive(pid: int) -> bool:
     return state != "Z"  # a zombie has ended; only its exit status is left to collect
 
 
-def _started_trials(out: Path) -> int:
-    return sum(len(p.read_text().splitlines()) for p in out.rglob("trials.jsonl"))
+def _started_trials(*roots: Path) -> int:
+    return sum(len(p.read_text().splitlines()) for r in roots for p in r.rglob("trials.jsonl"))
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
@@ -60,8 +60,9 @@ def _started_trials(out: Path) -> int:
 def test_kill_9_of_reproduce_leaves_no_live_worker(tmp_path, backend):
     if backend == "dask":
         pytest.importorskip("distributed")
-    out = tmp_path / "rep"
-    env = {**os.environ, SIZES_ENV: json.dumps(_SIZES)}
+    out, tmp = tmp_path / "rep", tmp_path / "tmp"  # Dask workers run units in TMPDIR
+    tmp.mkdir()
+    env = {**os.environ, SIZES_ENV: json.dumps(_SIZES), "TMPDIR": str(tmp)}
     proc = subprocess.Popen(
         [sys.executable, "-m", "elegant_mj.cli", "reproduce", "--quick", "--out", str(out),
          "--workers", "2", "--backend", backend], env=env,
@@ -69,7 +70,7 @@ def test_kill_9_of_reproduce_leaves_no_live_worker(tmp_path, backend):
     workers: list[int] = []
     try:
         deadline = time.monotonic() + 180
-        while _started_trials(out) < 2 or len(workers) < 2:
+        while _started_trials(out, tmp) < 2 or len(workers) < 2:
             assert proc.poll() is None, "reproduce ended before it could be killed"
             assert time.monotonic() < deadline, "no trial finished within 180 s"
             time.sleep(0.2)

@@ -30,7 +30,7 @@ from elegant_mj.sim.native import MJ_STEP
 from elegant_mj.sim.trial import TrialRunner, d0_for_trial
 
 
-def _recorded_controls(cfg: Config, cal: Any, trials: int, first: int) -> list[tuple[float,
+def recorded_controls(cfg: Config, cal: Any, trials: int, first: int) -> list[tuple[float,
                                                                                    np.ndarray]]:
     """(d0, controls) of closed-loop trials with the default weights-at-zero controller."""
     from elegant_mj.sim import kernel as K
@@ -50,7 +50,7 @@ def _recorded_controls(cfg: Config, cal: Any, trials: int, first: int) -> list[t
     return out
 
 
-def _bare_replay(runner: TrialRunner, recorded: list[tuple[float, np.ndarray]]) -> float:
+def bare_replay_rate(runner: TrialRunner, recorded: list[tuple[float, np.ndarray]]) -> float:
     from elegant_mj.sim import kernel as K
 
     ph = runner.physics
@@ -89,13 +89,13 @@ def run_bench(cfg: Config | None = None, repeats: int = 5, trials: int = 10) -> 
     cal = calibrate(cfg)
     runner = TrialRunner(cfg, params_for(cfg, cal))
     runner.run(6.5)  # compile
-    recorded = _recorded_controls(cfg, cal, trials, 0)
+    recorded = recorded_controls(cfg, cal, trials, 0)
     steps = int(sum(len(c) for _, c in recorded))
     bare, bare_const, closed = [], [], []
     extra: dict[str, list[float]] = {}
     extras = _extra_paths(cfg, cal, trials)
     for _ in range(repeats):
-        bare.append(_bare_replay(runner, recorded))
+        bare.append(bare_replay_rate(runner, recorded))
         bare_const.append(_bare(runner, steps))
         # A fresh controller each repeat: the very trajectory whose controls `bare` replays.
         closed.append(_closed(TrialRunner(cfg, params_for(cfg, cal)), trials, 0))
@@ -144,8 +144,18 @@ def _extra_paths(cfg: Config, cal: Any, trials: int) -> dict[str, Any]:
     return paths
 
 
-def main_bench(cfg: Config, repeats: int, trials: int) -> None:
-    res = run_bench(cfg, repeats=repeats, trials=trials)
+def main_bench(cfg: Config, repeats: int, trials: int, reproduce: bool = False,
+               soak_trials: int | None = None, workers: int | None = None) -> None:
+    if reproduce:
+        from elegant_mj.bench.reproduce_bench import bench_reproduce
+
+        res = bench_reproduce(cfg, workers=workers)
+    elif soak_trials is not None:
+        from elegant_mj.bench.soak import soak
+
+        res = soak(cfg, trials=soak_trials, settle=min(1_000, soak_trials // 10))
+    else:
+        res = run_bench(cfg, repeats=repeats, trials=trials)
     res["numpy"] = np.__version__
     res["mujoco"] = mujoco.__version__
     print(json.dumps(res, indent=2))

@@ -179,6 +179,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--repeats", type=_int, default=5,
                    help="interleaved repeats; medians are reported (default: %(default)s)")
     p.add_argument("--trials", type=_int, default=10, help="trials per closed-loop repeat")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--reproduce", action="store_true",
+                   help="time `reproduce --quick` cold and warm against its physics-limited time")
+    g.add_argument("--soak", action="store_true",
+                   help="resident memory over a long learning run (--soak-trials)")
+    p.add_argument("--soak-trials", type=_int, default=10_000, metavar="N",
+                   help="trials of the --soak run (default 10000; memory is compared after 1000)")
+    p.add_argument("--workers", type=_int,
+                   help="workers of the --reproduce runs (default: all cores)")
     _config_args(p)
 
     p = sub.add_parser("rollout", help="headless rollouts through dm_control")
@@ -317,10 +326,15 @@ def _cmd_model(args: argparse.Namespace) -> None:
 def _cmd_bench(args: argparse.Namespace) -> None:
     from elegant_mj.bench.main import main_bench
 
-    for flag, n in (("--repeats", args.repeats), ("--trials", args.trials)):
+    for flag, n in (("--repeats", args.repeats), ("--trials", args.trials),
+                    ("--soak-trials", args.soak_trials), ("--workers", args.workers or 1)):
         if n < 1:
             raise ConfigError(f"{flag} must be at least 1, got {n}")
-    main_bench(_resolve(args), repeats=args.repeats, trials=args.trials)
+    if args.soak and args.soak_trials < 10:
+        raise ConfigError(f"--soak-trials must be at least 10, got {args.soak_trials}")
+    main_bench(_resolve(args), repeats=args.repeats, trials=args.trials,
+               reproduce=args.reproduce, soak_trials=args.soak_trials if args.soak else None,
+               workers=args.workers)
 
 
 def _cmd_rollout(args: argparse.Namespace) -> None:

@@ -1,0 +1,105 @@
+"""`elegant-mj bench --reproduce`: the quick reproduction against the physics it simulates.
+
+Runs `elegant-mj reproduce --quick` twice in fresh processes, first with empty calibration
+and compilation caches (cold, as on a fresh clone), then again with the caches it left
+(warm), and sets each wall time beside its physics-limited time: the physics steps its
+learning runs simulated x the cost of one bare `mj_step` (on the same model and trajectories,
+measured here) / workers. The rest of the wall time is broken down from the run's
+`timing.json`: start-up, calibration, compiling, idle workers, analysis.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+from elegant_mj.config import Config
+
+
+def bare_step_s(cfg: Config, trials: int = 6, repeats: int = 3) -> float:
+    """Seconds per bare `mj_step` on recorded closed-loop trajectories (median of repeats)."""
+    from elegant_mj.bench.main import bare_replay_rate, recorded_controls
+    from elegant_mj.sim.calibration import calibrate, params_for
+    from elegant_mj.sim.trial import TrialRunner
+
+    cal = calibrate(cfg)
+    recorded = recorded_controls(cfg, cal, trials, 0)
+    runner = TrialRunner(cfg, params_for(cfg, cal))
+    return 1.0 / statistics.median(bare_replay_rate(runner, recorded) for _ in range(repeats))
+
+
+def breakdown(timing: dict[str, Any], wall_s: float, workers: int,
+              step_s: float) -> dict[str, Any]:
+    """Where a reproduction's wall time went, from its timing.json."""
+    units = timing["units"]
+    steps = int(sum(u["physics_steps"] for u in units))
+    span = timing["batch_end"] - timing["batch_start"]
+    busy = sum(u["end"] - u["start"] for u in units)
+    last_end: dict[tuple[str, int], float] = {}
+    for u in units:
+        k = (u["host"], u["pid"])
+        last_end[k] = max(last_end.get(k, 0.0), u["end"])
+    n_seen = max(len(last_end), 1)
+    tail = sum(timing["batch_end"] - e for e in last_end.values()) + \
+        (workers - n_seen) * span
+    limited = steps * step_s / workers
+    return {
+        "wall_s": round(wall_s, 2),
+        "physics_limited_s": round(limited, 2),
+        "ratio": round(limited / wall_s, 3),
+        "physics_steps": steps,
+        "units": len(units),
+        "startup_s": round(wall_s - timing["wall_s"], 2),
+        "calibration_s": round(timing["calibration_s"]
+                               + sum(u["calibration_s"] for u in units), 2),
+        "compile_s": round(timing["warm_up_s"] + sum(u["compile_s"] for u in units), 2),
+        "learning_runs_s": round(span, 2),
+        "idle_worker_s": round(workers * span - busy, 2),
+        "tail_idle_worker_s": round(tail, 2),
+        "analysis_s": round(timing["wall_s"] - timing["learning_runs_s"], 2),
+    }
+
+
+def run_reproduction(out: Path, cache: Path, workers: int) -> tuple[float, dict[str, Any]]:
+    """`reproduce --quick` in a fresh process with its caches in `cache`: (wall s, timing)."""
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+    env["ELEGANT_MJ_CACHE"] = str(cache)
+    cmd = [sys.executable, "-m", "elegant_mj.cli", "reproduce", "--quick", "--out", str(out),
+           "--workers", str(workers)]
+    t = time.perf_counter()
+    r = subprocess.run(cmd, env=env, capture_output=True, text=True)
+    wall = time.perf_counter() - t
+    if r.returncode != 0:
+        raise RuntimeError(f"reproduce failed ({r.returncode}): {r.stderr.strip()[-2000:]}")
+    return wall, json.loads((out / "timing.json").read_text())
+
+
+def bench_reproduce(cfg: Config, workers: int | None = None) -> dict[str, Any]:
+    n = workers or os.cpu_count() or 1
+    step_s = bare_step_s(cfg)
+    res: dict[str, Any] = {"workers": n, "bare_mj_step_us": round(step_s * 1e6, 3),
+                           "goal_ratio": 0.8}
+    with tempfile.TemporaryDirectory(prefix="elegant-mj-bench-") as tmp:
+        cache = Path(tmp) / "cache"  # empty: no calibration, no compiled loop
+        for name in ("cold", "warm"):
+            wall, timing = run_reproduction(Path(tmp) / name, cache, n)
+            res[name] = breakdown(timing, wall, n, step_s)
+            a = json.loads((Path(tmp) / name / "results.json").read_text())
+            res[name]["results_sha256_16"] = _digest(a)
+    res["cold_and_warm_results_identical"] = (res["cold"].pop("results_sha256_16")
+                                              == res["warm"].pop("results_sha256_16"))
+    res["load_average_1min"] = round(os.getloadavg()[0], 2)
+    return res
+
+
+def _digest(obj: Any) -> str:
+    import hashlib
+
+    return hashlib.sha256(json.dumps(obj, sort_keys=True).encode()).hexdigest()[:16]
