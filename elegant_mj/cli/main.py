@@ -327,7 +327,8 @@ def _cmd_bench(args: argparse.Namespace) -> None:
     from elegant_mj.bench.main import main_bench
 
     for flag, n in (("--repeats", args.repeats), ("--trials", args.trials),
-                    ("--soak-trials", args.soak_trials), ("--workers", args.workers or 1)):
+                    ("--soak-trials", args.soak_trials),
+                    ("--workers", 1 if args.workers is None else args.workers)):
         if n < 1:
             raise ConfigError(f"{flag} must be at least 1, got {n}")
     if args.soak and args.soak_trials < 10:
