@@ -74,15 +74,18 @@ def run_study_unit(spec: dict[str, Any]) -> dict[str, Any]:
         lines.append(json.dumps(res.record(i + 1)))
     (out / "post.jsonl").write_text("\n".join(lines) + "\n")
     result.update(post_trials=spec["post_trials"], post_changes=post)
+    timing = result.pop("timing", None)  # differs from run to run: not in unit.json
     tmp = out / "unit.json.tmp"
     tmp.write_text(json.dumps(result, indent=2))
     tmp.replace(out / "unit.json")
+    if timing is not None:
+        result["timing"] = timing
     return result
 
 
 def run(specs: list[dict[str, Any]], workers: int | None, resume: bool, backend: str,
         address: str | None, desc: str, progress: bool) -> None:
-    from elegant_mj.experiments.units import run_units
+    from elegant_mj.experiments.batch import run_units
 
     # Longest runs first, so that the pool does not end waiting on one straggler.
     by_cost = sorted(specs, key=lambda u: u["config"]["run"]["trials"] + u["post_trials"],
