@@ -752,7 +752,7 @@ def test_sigterm_leaves_a_valid_file_and_resume_completes_it(tmp_path, calibrati
 
 
 def test_kill_9_then_recover(tmp_path, calibration):
-    from mcap.exceptions import EndOfFile
+    from mcap.exceptions import EndOfFile, RecordLengthLimitExceeded
 
     out = tmp_path / "run"
     proc = _learn(out)
@@ -763,8 +763,10 @@ def test_kill_9_then_recover(tmp_path, calibration):
     log = out / "log.mcap"
     data = log.read_bytes()
     assert data[-8:] != b"\x89MCAP0\r\n"  # no footer and closing magic
-    with open(log, "rb") as fh:  # so the strict reader runs off the end of the file
-        with pytest.raises(EndOfFile):
+    # So the strict reader fails on the cut tail: at a record boundary it runs off the end of
+    # the file; inside a record it reads a length the file cannot hold.
+    with open(log, "rb") as fh:
+        with pytest.raises((EndOfFile, RecordLengthLimitExceeded)):
             for _ in StreamReader(fh, validate_crcs=True).records:
                 pass
     assert not LI.info(log).complete
