@@ -275,3 +275,19 @@ def test_zero_zones_count_runs_in_windows():
     assert zero_zones(w, broad_run=4)["broad_areas"] == 0
     assert zero_zones(w, thr=0.005)["near_zero_in_windows"] == 1
     assert zero_zones(np.zeros(40))["all_zero"] and not z["all_zero"]
+
+
+def test_readme_quotes_the_committed_report():
+    """The README's claims summary is the committed full run's, line for line."""
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    report = (root / "docs" / "reproduction" / "REPORT.md").read_text(encoding="utf-8")
+    readme = (root / "README.md").read_text(encoding="utf-8")
+    assert "Preset: **full**" in report
+    summary = report.split("## Summary\n")[1].split("\n## ")[0]
+    rows = [ln for ln in summary.splitlines() if ln.startswith("|")]
+    assert len(rows) == 2 + 16
+    assert "\n".join(rows) in readme
+    tally = summary.split("The claims table in short (")[1].split(")")[0]
+    assert f"(full run: {tally})." in readme
