@@ -6,6 +6,7 @@ import dataclasses
 import math
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -217,5 +218,8 @@ def test_controllers_do_not_import_mujoco():
     code = ("import sys, controllers, controllers.stepper; "
             "bad = [m for m in sys.modules if m.split('.')[0] in ('mujoco', 'dm_control', "
             "'elegant_mj')]; print(bad); sys.exit(1 if bad else 0)")
-    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    # The folder is imported on its own (as `controllers`, from the checkout's root) so that any
+    # import of elegant_mj or MuJoCo from inside it shows, whatever the working directory.
+    root = Path(__file__).resolve().parent.parent
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=root)
     assert r.returncode == 0, r.stdout + r.stderr
