@@ -186,10 +186,10 @@ def test_cli_video(tmp_path, capsys):
 def test_video_with_osmesa_in_a_fresh_process(tmp_path):
     code = textwrap.dedent("""
         from elegant_mj import env as E
-        from elegant_mj.cli import rollout as R
+        from elegant_mj.cli import rollout_loop as RL, rollout_video as RV
         env = E.load()
         video = RV.VideoRecorder(env, {path!r})
-        R.rollout(env, R.RandomPolicy(env, 0), 1, video=video, step_limit=40)
+        RL.rollout(env, RL.RandomPolicy(env, 0), 1, video=video, step_limit=40)
         video.close()
         env.physics.free()
         print(video.frames)
