@@ -14,6 +14,7 @@ from elegant_mj.experiments.studies import gating
 from elegant_mj.experiments.studies.run import insert_section, run_study, sizes
 
 from elegant_mj.config import Config, ConfigError
+from elegant_mj.errors import ResumeError
 
 
 def test_trials_to_criterion_and_measures():
@@ -127,3 +128,19 @@ def test_study_command_line_errors(tmp_path):
         lines = r.stderr.strip().splitlines()
         assert len(lines) == 1 and lines[0].startswith("elegant-mj: error:"), r.stderr
     assert f.read_text() == "x"
+
+
+def test_refused_study_resume_writes_nothing(tmp_path):
+    # A resume with other settings is refused before config.toml is rewritten, so that a later
+    # plain --resume still continues the study that is on disk.
+    out = tmp_path / "gating"
+    sz = {"seeds": 2, "trials": 2, "scales": [1.2]}
+    run_study("gating", Config(), out, workers=1, progress=False, size_override=sz)
+    before = (out / "config.toml").read_bytes()
+    other = Config()
+    other.controller.epsilon = 1.0
+    with pytest.raises(ResumeError, match=r"controller\.epsilon"):
+        run_study("gating", other, out, workers=1, resume=True, progress=False,
+                  size_override=sz)
+    assert (out / "config.toml").read_bytes() == before
+    run_study("gating", Config(), out, workers=1, resume=True, progress=False, size_override=sz)

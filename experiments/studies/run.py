@@ -79,6 +79,12 @@ def run_study(name: str, cfg: Config, out: Path, full: bool = False, workers: in
     mod = STUDIES[name]
     t0 = time.perf_counter()
     sz = sizes(name, full, size_override)
+    if resume:
+        # Before anything is written: a refused resume must leave the saved config.toml as it
+        # was, or the next plain --resume would compare its units against the refused settings.
+        from elegant_mj.sim.run_files import check_same_run
+
+        check_same_run(cfg, out, done=None, what="study")
     U.save_config(cfg, out)
     from elegant_mj.sim.calibration import calibrate
 
