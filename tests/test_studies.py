@@ -144,3 +144,19 @@ def test_refused_study_resume_writes_nothing(tmp_path):
                   size_override=sz)
     assert (out / "config.toml").read_bytes() == before
     run_study("gating", Config(), out, workers=1, resume=True, progress=False, size_override=sz)
+
+
+def _tree(root):
+    return {str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*"))
+            if p.is_file()}
+
+
+def test_study_without_resume_refuses_a_finished_directory(tmp_path):
+    # Like experiment and reproduce: starting again over finished runs would wipe them.
+    out = tmp_path / "gating"
+    sz = {"seeds": 2, "trials": 2, "scales": [1.2]}
+    run_study("gating", Config(), out, workers=1, progress=False, size_override=sz)
+    before = _tree(out)
+    with pytest.raises(ResumeError, match=r"already holds 16 run\(s\) of a study.*--resume"):
+        run_study("gating", Config(), out, workers=1, progress=False, size_override=sz)
+    assert _tree(out) == before

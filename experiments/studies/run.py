@@ -79,6 +79,11 @@ def run_study(name: str, cfg: Config, out: Path, full: bool = False, workers: in
     mod = STUDIES[name]
     t0 = time.perf_counter()
     sz = sizes(name, full, size_override)
+    from elegant_mj.sim.run_files import check_tree, refuse_overwrite
+
+    check_tree(out)
+    if not resume:
+        refuse_overwrite(out, "study")
     if resume:
         # Before anything is written: a refused resume must leave the saved config.toml as it
         # was, or the next plain --resume would compare its units against the refused settings.
