@@ -144,3 +144,72 @@ def test_default_run_has_no_course_keys(cfg, params):
     rec = TrialRunner(cfg, params).run(6.5).record(1)
     assert "course" not in rec and "obstacles" not in rec
     assert all("obstacle" not in r for r in rec["reflexes"])
+
+
+def test_mcap_scene_draws_each_trials_own_course(course_cfg, calibration, tmp_path):
+    # Each trial's /scene shows that trial's boxes where `place` put them in the model, deletes
+    # the model's parked boxes (an earlier trial may have drawn them), and turns yellow only
+    # obstacles whose contact sensors raised a reflex.
+    import dataclasses
+    import json
+
+    from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
+    from mcap.reader import make_reader
+
+    from elegant_mj.logs.run_logger import McapRunLogger
+    from elegant_mj.logs.scene import TOUCHED_RGBA
+    from elegant_mj.sim.physics import LegPhysics
+    from elegant_mj.sim.runner import learn
+
+    cfg = dataclasses.replace(course_cfg, run=dataclasses.replace(course_cfg.run, trials=3,
+                                                                  seed=3))
+    path = tmp_path / "log.mcap"
+    # Every physics step a frame, so that no contact falls between two frames.
+    with McapRunLogger(path, cfg, calibration=calibration, seed=3, log_every=1) as logger:
+        learn(cfg, out=tmp_path, calibration=calibration, logger=logger)
+    recs = [json.loads(line) for line in (tmp_path / "trials.jsonl").read_text().splitlines()]
+    scenes: dict[int, list[SceneUpdate]] = {}
+    with path.open("rb") as f:
+        trial = None
+        for _, ch, msg in make_reader(f).iter_messages(topics=["/trial", "/scene"]):
+            if ch.topic == "/trial":
+                trial = json.loads(msg.data)["trial"]
+                continue
+            u = SceneUpdate()
+            u.ParseFromString(msg.data)
+            scenes.setdefault(trial, []).append(u)
+    ph = LegPhysics.build(cfg, [C.Obstacle(0.2, gap_u=1.0)] * cfg.course.max_obstacles,
+                          stride_m=calibration.stride_m,
+                          belt_end_m=C.belt_end_m(cfg, calibration.stride_m))
+    m = ph.model.ptr
+    counts, yellow_trials = set(), 0
+    for rec in recs:
+        k = rec["trial"]
+        course = C.draw_course(cfg, 3, k - 1, calibration.stride_m)
+        assert [round(ob.height_u, 6) for ob in course.obstacles] == \
+            [c["height"] for c in rec["course"]]
+        C.place(ph, course)
+        n = len(course.obstacles)
+        counts.add(n)
+        hit = {o["obstacle"] for o in rec["obstacles"] if o["reflexes"]}
+        touched = set()
+        for u in scenes[k]:
+            boxes = {e.id: e for e in u.entities if e.id.startswith("obstacle")}
+            assert sorted(boxes) == sorted(f"obstacle{j}" for j in range(n))
+            assert sorted(d.id for d in u.deletions if d.id.startswith("obstacle")) == \
+                sorted(f"obstacle{j}" for j in range(n, cfg.course.max_obstacles))
+            for j in range(n):
+                e = boxes[f"obstacle{j}"]
+                assert e.frame_id == "belt"
+                cube = e.cubes[0]
+                g = m.geom(f"obstacle{j}")
+                p = cube.pose.position
+                assert np.allclose([p.x, p.y, p.z], m.geom_pos[g.id], atol=1e-12)
+                assert np.allclose([cube.size.x, cube.size.y, cube.size.z],
+                                   2 * m.geom_size[g.id], atol=1e-12)
+                c = cube.color
+                if np.allclose([c.r, c.g, c.b, c.a], TOUCHED_RGBA):
+                    touched.add(j)
+        assert touched <= hit and bool(touched) == bool(hit), (k, touched, hit)
+        yellow_trials += bool(touched)
+    assert len(counts) >= 2 and yellow_trials >= 1

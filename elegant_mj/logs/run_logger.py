@@ -51,7 +51,7 @@ from elegant_mj.logs.messages import (
     weights_schema,
 )
 from elegant_mj.logs.read import LogFileError
-from elegant_mj.logs.scene import LegGeometry, SceneStates, changes, scene_keys
+from elegant_mj.logs.scene import LegGeometry, SceneStates, changes, scene_keys, stride_m_of
 from elegant_mj.sim import kernel as K
 
 GAP_S = 1.0
@@ -104,8 +104,9 @@ class McapRunLogger:
         self.path = Path(path)
         self.cfg = cfg
         self.log_every = log_every_for(cfg) if log_every is None else int(log_every)
-        self.geometry = geometry or LegGeometry.from_config(cfg)
+        self.geometry = geometry or LegGeometry.for_run(cfg, calibration)
         self.calibration = calibration
+        self._stride_m = stride_m_of(cfg, calibration) if cfg.course.enabled else None
         self._gap_ns = _ns(gap_s)
         self._dt = cfg.model.timestep
         try:
@@ -164,7 +165,8 @@ class McapRunLogger:
                "timestep_s": str(self._dt), "log_every": str(self.log_every),
                "frame_rate_hz": f"{1.0 / (self.log_every * self._dt):g}",
                "gap_s": f"{self._gap_ns / 1e9:g}",
-               "obstacles": str(len(self.geometry.obstacles)),
+               "obstacles": ("course" if self.cfg.course.enabled
+                             else str(len(self.geometry.obstacles))),
                "time": "log time = simulation time in ns; trial k starts at the first whole "
                        "second >= gap_s after trial k-1 ends; never wall-clock"}
         if source == "learn":
@@ -225,12 +227,13 @@ class McapRunLogger:
         summary = result.record(index) if hasattr(result, "record") else {}
         steps = getattr(result, "physics_steps", None)
         self.episode(index, result.frames, reflexes=list(result.reflexes), weights=weights,
-                     summary=summary, duration_s=steps * self._dt if steps else None)
+                     summary=summary, duration_s=steps * self._dt if steps else None,
+                     course=getattr(result, "course", None))
 
     def episode(self, index: int, frames: np.ndarray | None, *,
                 reflexes: list[dict[str, Any]] | None = None, weights: np.ndarray | None = None,
                 summary: dict[str, Any] | None = None, duration_s: float | None = None,
-                kind: str = "trial") -> None:
+                kind: str = "trial", course: Any = None) -> None:
         """Log one trial or episode.
 
         frames: (n, kernel.N_FIELDS) float array in the kernel's frame layout, times (F_TIME)
@@ -240,6 +243,8 @@ class McapRunLogger:
         weights: logged on /weights at the episode's end if they changed.
         summary: extra fields for the /trial end message (e.g. `TrialResult.record()`).
         duration_s: the episode's simulated length; default: the last frame's time.
+        course: the trial's `sim.course.Course` in a course run; /scene draws its obstacles
+            (and none of the model's other boxes) for this trial.
         """
         if self._closed:
             raise LogFileError(f"MCAP log {self.path} is already closed")
@@ -276,11 +281,15 @@ class McapRunLogger:
         if rows is not None and opening is not None:
             a, b = self._encoder.bounds[0]
             before.append((start, "/tf", opening[0, a:b].tobytes()))
-            keys = scene_keys(self.geometry, f)
-            before.append((start, "/scene", self._scenes.message(int(keys[0]), start)))
+            geom, scenes = self.geometry, self._scenes
+            if course is not None:
+                geom = self.geometry.with_course(self.cfg, course, self._course_stride())
+                scenes = SceneStates(geom)
+            keys = scene_keys(geom, f)
+            before.append((start, "/scene", scenes.message(int(keys[0]), start)))
             for i in changes(keys)[1:]:
                 t = int(frame_ns[i])
-                after.append((t, "/scene", self._scenes.message(int(keys[i]), t)))
+                after.append((t, "/scene", scenes.message(int(keys[i]), t)))
         for r in sorted(reflexes, key=lambda r: r["t"]):
             t_ns = min(start + _ns(float(r["t"])), end)
             after.append((t_ns, "/reflex", reflex_log(str(r["kind"]), index, int(r["cycle"]),
@@ -298,6 +307,11 @@ class McapRunLogger:
             self._last_weights = w
         self._trials[index] = (start, end, str(record["outcome"]))
         self._next_ns = self._start_after(end)
+
+    def _course_stride(self) -> float:
+        if self._stride_m is None:
+            self._stride_m = stride_m_of(self.cfg, self.calibration)
+        return self._stride_m
 
     def _write(self, before: list[tuple[int, str, bytes]], rows: np.ndarray | None,
                frame_ns: np.ndarray, after: list[tuple[int, str, bytes]]) -> None:

@@ -118,37 +118,48 @@ def belt_end_m(cfg: Config, stride_m: float) -> float:
     return FIRST_OBSTACLE_LOCAL_M * k + longest_course_m(cfg, stride_m) + min(walk_past, 3.0)
 
 
+def boxes(cfg: Config, course: Course, stride_m: float,
+          n_boxes: int) -> list[tuple[np.ndarray, np.ndarray, bool]]:
+    """(half sizes, position in the belt frame, in the course?) of each of the model's
+    `n_boxes` boxes for `course`, m: what `place` puts into the model and what the MCAP
+    /scene draws. Unused boxes are parked beside the belt."""
+    if len(course.obstacles) > n_boxes:
+        raise ValueError(f"a course of {len(course.obstacles)} obstacles does not fit the "
+                         f"model's {n_boxes} boxes")
+    k = cfg.model.unit_length / XML_UNIT
+    x0 = FIRST_OBSTACLE_LOCAL_M * k
+    u = cfg.model.unit_length
+    depth = OBSTACLE_DEPTH_M * k
+    out = []
+    for j in range(n_boxes):
+        if j < len(course.obstacles):
+            ob = course.obstacles[j]
+            half = np.array([ob.width_u * u / 2, depth / 2, ob.height_u * u / 2])
+            out.append((half, np.array([x0 + course.near_s[j] * stride_m + half[0], 0.0,
+                                        half[2]]), True))
+        else:
+            half = np.array([0.2 * u / 2, depth / 2, u / 2])
+            out.append((half, np.array([x0, PARK_Y_M, half[2]]), False))
+    return out
+
+
 def place(physics: Any, course: Course) -> None:
     """Move the model's boxes to `course` (parking the rest) and set the trial's bounds: the
     first near face, the last far face and the timeout. Call before `reset_trial`."""
     m = physics.model
     cfg = physics.cfg
-    k = cfg.model.unit_length / XML_UNIT
     n_boxes = int(physics.idx[S.I_N_OBS])
-    if len(course.obstacles) > n_boxes:
-        raise ValueError(f"a course of {len(course.obstacles)} obstacles does not fit the "
-                         f"model's {n_boxes} boxes")
-    x0 = FIRST_OBSTACLE_LOCAL_M * k
     stride = physics.stride_m
-    u = cfg.model.unit_length
-    depth = OBSTACLE_DEPTH_M * k
-    geoms = [m.ptr.geom(f"obstacle{j}").id for j in range(n_boxes)]
-    for j in range(n_boxes):
-        gid = geoms[j]
-        if j < len(course.obstacles):
-            ob = course.obstacles[j]
-            half = np.array([ob.width_u * u / 2, depth / 2, ob.height_u * u / 2])
-            m.geom_size[gid] = half
-            m.geom_pos[gid] = [x0 + course.near_s[j] * stride + half[0], 0.0, half[2]]
-            m.geom_rgba[gid, 3] = 1.0
-        else:
-            half = np.array([0.2 * u / 2, depth / 2, u / 2])
-            m.geom_size[gid] = half
-            m.geom_pos[gid] = [x0, PARK_Y_M, half[2]]
-            m.geom_rgba[gid, 3] = 0.0
+    placed = boxes(cfg, course, stride, n_boxes)
+    for j, (half, pos, shown) in enumerate(placed):
+        gid = m.ptr.geom(f"obstacle{j}").id
+        m.geom_size[gid] = half
+        m.geom_pos[gid] = pos
+        m.geom_rgba[gid, 3] = 1.0 if shown else 0.0
         m.geom_rbound[gid] = float(np.linalg.norm(half))
         m.geom_aabb[gid, :3] = 0.0
         m.geom_aabb[gid, 3:] = half
+    x0 = FIRST_OBSTACLE_LOCAL_M * cfg.model.unit_length / XML_UNIT
     physics.obstacles = list(course.obstacles)
     physics.near_local_m = x0
     physics.far_local_m = x0 + course.far_s[-1] * stride
