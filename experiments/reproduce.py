@@ -34,9 +34,13 @@ from elegant_mj.files import write_text_atomic
 
 QUICK: dict[str, dict[str, Any]] = {
     "quick_learning": {"seeds": 4, "trials": 120},
-    "footstep_variance": {"seeds": 2, "trials": 100, "post_trials": 60,
-                          "heights": [0.2, 0.4, 0.6, 0.8, 1.0, 1.2, 1.4],
-                          "baseline_trials": 60, "baseline_seeds": 1},
+    # Four of the seven heights and 40 recorded trials: Experiment 2 was 69 % of the quick
+    # run's physics (8.4 of 12.25 M steps) and is 4.1 M now, so that the whole quick run fits
+    # its time budget (issue 13: 22 s warm on two cores); it still grades every claim, at
+    # smoke-test power (>= 3 heights for the height-trend claim).
+    "footstep_variance": {"seeds": 2, "trials": 100, "post_trials": 40,
+                          "heights": [0.2, 0.6, 1.0, 1.4],
+                          "baseline_trials": 40, "baseline_seeds": 1},
     "weights_size": {"seeds": 2, "trials": 120, "scales": [0.6, 1.1, 1.4], "snapshots": [60]},
 }
 FULL: dict[str, dict[str, Any]] = {

@@ -145,8 +145,13 @@ def _extra_paths(cfg: Config, cal: Any, trials: int) -> dict[str, Any]:
 
 
 def main_bench(cfg: Config, repeats: int, trials: int, reproduce: bool = False,
-               soak_trials: int | None = None, workers: int | None = None) -> None:
-    if reproduce:
+               soak_trials: int | None = None, workers: int | None = None,
+               scaling: bool = False) -> None:
+    if scaling:
+        from elegant_mj.bench.scaling import bench_scaling
+
+        res = bench_scaling()
+    elif reproduce:
         from elegant_mj.bench.reproduce_bench import bench_reproduce
 
         res = bench_reproduce(cfg, workers=workers)

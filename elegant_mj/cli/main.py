@@ -184,6 +184,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="time `reproduce --quick` cold and warm against its physics-limited time")
     g.add_argument("--soak", action="store_true",
                    help="resident memory over a long learning run (--soak-trials)")
+    g.add_argument("--scaling", action="store_true",
+                   help="time `reproduce --full` with 1 and 2 workers and project it for N")
     p.add_argument("--soak-trials", type=_int, default=10_000, metavar="N",
                    help="trials of the --soak run (default 10000; memory is compared after 1000)")
     p.add_argument("--workers", type=_int,
@@ -335,7 +337,7 @@ def _cmd_bench(args: argparse.Namespace) -> None:
         raise ConfigError(f"--soak-trials must be at least 10, got {args.soak_trials}")
     main_bench(_resolve(args), repeats=args.repeats, trials=args.trials,
                reproduce=args.reproduce, soak_trials=args.soak_trials if args.soak else None,
-               workers=args.workers)
+               workers=args.workers, scaling=args.scaling)
 
 
 def _cmd_rollout(args: argparse.Namespace) -> None:
