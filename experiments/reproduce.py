@@ -211,15 +211,21 @@ def reproduce(cfg: Config, out: Path, full: bool = False, workers: int | None = 
         for d, c in ((d2, c2), (d3, c3)):
             d.mkdir(parents=True, exist_ok=True)
             save_toml(c, d / "config.toml")
-        s1 = E1.run(c1, d1, seeds=z1["seeds"], workers=workers, resume=True, backend=backend,
-                    address=address, progress=False)
-        s1["extra"] = exp1_extras(c1, d1, z1["seeds"], workers)  # every seed's replays
-        (d1 / "summary.json").write_text(json.dumps(s1, indent=2) + "\n")
-        steps.update(1)
-        s2 = E2.analyse(c2, d2, p2)
-        steps.update(1)
-        s3 = E3.analyse(c3, d3, p3)
-        steps.update(1)
+        # Experiments 2 and 3 are analysed (tables, bootstraps, figures) in two forked
+        # processes while this one does Experiment 1 and its replays: seconds of serial work
+        # that would otherwise leave the other core idle.
+        with _analysis_pool(workers) as ex:
+            f2 = ex.submit(E2.analyse, c2, d2, p2)
+            f3 = ex.submit(E3.analyse, c3, d3, p3)
+            s1 = E1.run(c1, d1, seeds=z1["seeds"], workers=workers, resume=True,
+                        backend=backend, address=address, progress=False)
+            s1["extra"] = exp1_extras(c1, d1, z1["seeds"], workers)  # every seed's replays
+            (d1 / "summary.json").write_text(json.dumps(s1, indent=2) + "\n")
+            steps.update(1)
+            s2 = f2.result()
+            steps.update(1)
+            s3 = f3.result()
+            steps.update(1)
         results: dict[str, Any] = {
             "preset": "full" if full else "quick", "sizes": sz,
             "quick_learning": s1, "footstep_variance": s2, "weights_size": s3}
@@ -243,6 +249,36 @@ def reproduce(cfg: Config, out: Path, full: bool = False, workers: int | None = 
         print(f"reproduce: {len(specs)} learning runs ({n_todo} run now), {wall:.0f} s; "
               f"report in {out / 'REPORT.md'}")
     return results
+
+
+class _Inline:
+    """An executor that runs each call when submitted (`--workers 1`)."""
+
+    def __enter__(self) -> _Inline:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        return None
+
+    def submit(self, fn: Any, *args: Any) -> Any:
+        from concurrent.futures import Future
+
+        f: Future[Any] = Future()
+        f.set_result(fn(*args))
+        return f
+
+
+def _analysis_pool(workers: int | None) -> Any:
+    """Two forked processes for the analyses, or inline ones with `--workers 1`."""
+    if workers == 1 or (os.cpu_count() or 1) < 2:
+        return _Inline()
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    from elegant_mj.experiments.lifeline import die_with_parent
+
+    return ProcessPoolExecutor(max_workers=2, mp_context=multiprocessing.get_context("fork"),
+                               initializer=die_with_parent, initargs=(os.getpid(),))
 
 
 def _warm_up(cfg: Config) -> None:

@@ -10,6 +10,7 @@ sizes the same way.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import subprocess
@@ -65,10 +66,11 @@ def bench_scaling(workers: tuple[int, ...] = (1, 2), cache: Path | None = None) 
             out = Path(tmp) / f"w{n}"
             wall, timing = _run(out, cache_dir, n)
             runs[str(n)] = summarize(wall, timing)
-            digests.add((out / "results.json").read_bytes())
+            digests.add(hashlib.sha256((out / "results.json").read_bytes()).hexdigest())
     one = runs[str(min(workers))]
     res: dict[str, Any] = {"runs_by_workers": runs,
-                           "results_identical": len(digests) == 1}
+                           "results_identical": len(digests) == 1,
+                           "results_sha256": sorted(digests)}
     if min(workers) == 1:
         res["projected_wall_s"] = {str(n): round(project(one, n), 1) for n in PROJECT}
         for n in workers:
