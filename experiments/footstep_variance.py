@@ -20,12 +20,9 @@ import json
 from pathlib import Path
 from typing import Any
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 import numpy as np
 from elegant_mj.experiments.batch import run_units
+from elegant_mj.experiments.lazy import plt
 from elegant_mj.experiments.units import unit_spec
 
 from elegant_mj.config import Config, save_toml

@@ -8,6 +8,7 @@ them (`lifeline`).
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 from concurrent.futures import Future, ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any
@@ -19,9 +20,11 @@ from elegant_mj.errors import SimulationError
 
 
 def run_on_processes(todo: list[dict[str, Any]], workers: int | None, desc: str = "runs",
-                     progress: bool = True, fn: UnitFn = run_unit) -> list[dict[str, Any]]:
+                     progress: bool = True, fn: UnitFn = run_unit,
+                     on_started: Callable[[], None] | None = None) -> list[dict[str, Any]]:
     """Run every spec of `todo` on a process pool; return what `fn` returned, in order of
-    completion. Raises SimulationError if a worker process dies."""
+    completion. Raises SimulationError if a worker process dies. `on_started` is called once
+    every unit is submitted: a fork-context pool has forked all its workers by then."""
     from tqdm import tqdm
 
     bar = tqdm(total=len(todo), desc=desc, unit="run", disable=not progress, dynamic_ncols=True)
@@ -31,6 +34,8 @@ def run_on_processes(todo: list[dict[str, Any]], workers: int | None, desc: str 
     try:
         futures: dict[Future[dict[str, Any]], dict[str, Any]] = {
             ex.submit(fn, s): s for s in todo}
+        if on_started is not None:
+            on_started()
         for fut in as_completed(futures):
             try:
                 done.append(fut.result())

@@ -17,16 +17,21 @@ run's byte for byte).
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import json
 import os
+import threading
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from elegant_mj.experiments import report as R
-from elegant_mj.experiments.claims_weights import training_length
 from elegant_mj.experiments.seed_replays import exp1_extras
+
+if TYPE_CHECKING:
+    from elegant_mj.experiments import report as R
+else:
+    from elegant_mj.experiments.lazy import report as R
 
 from elegant_mj.config import Config, save_toml
 from elegant_mj.errors import ConfigError, ResumeError
@@ -199,9 +204,14 @@ def reproduce(cfg: Config, out: Path, full: bool = False, workers: int | None = 
                      reverse=True)
     timings: list[dict[str, Any]] = []
     batch_start = time.time()
+    prefetch = _Prefetch()
     run_units(by_cost, workers=workers, resume=resume, backend=backend, address=address,
-              desc="reproduce: learning runs", progress=progress, timings=timings)
+              desc="reproduce: learning runs", progress=progress, timings=timings,
+              on_started=prefetch.start)
     batch_end = time.time()
+    prefetch.join()
+    from elegant_mj.experiments.claims_weights import training_length
+
     t_units = time.perf_counter() - t0
 
     # Every unit is finished now: the experiments' own `run` only analyses (resume=True).
@@ -249,6 +259,39 @@ def reproduce(cfg: Config, out: Path, full: bool = False, workers: int | None = 
         print(f"reproduce: {len(specs)} learning runs ({n_todo} run now), {wall:.0f} s; "
               f"report in {out / 'REPORT.md'}")
     return results
+
+
+ANALYSIS_MODULES = ("elegant_mj.experiments.report", "elegant_mj.experiments.claims_weights",
+                    "matplotlib.pyplot")
+"""What the analysis imports (scipy.stats, matplotlib: about a second) and the batch does not."""
+
+
+class _Prefetch:
+    """Imports ANALYSIS_MODULES on a thread while the workers run, instead of serially after
+    them. Started only once the pool's workers are forked (`run_units(on_started=...)`), so
+    that no worker inherits a module half-imported."""
+
+    def __init__(self) -> None:
+        self._thread: threading.Thread | None = None
+
+    def start(self) -> None:
+        self._thread = threading.Thread(target=self._run, name="prefetch", daemon=True)
+        self._thread.start()
+
+    @staticmethod
+    def _run() -> None:
+        import importlib
+
+        import matplotlib
+
+        matplotlib.use("Agg")
+        for name in ANALYSIS_MODULES:
+            with contextlib.suppress(Exception):  # the analysis imports it again, and reports
+                importlib.import_module(name)
+
+    def join(self) -> None:
+        if self._thread is not None:
+            self._thread.join()
 
 
 class _Inline:

@@ -16,12 +16,9 @@ import json
 from pathlib import Path
 from typing import Any
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 import numpy as np
 from elegant_mj.experiments.batch import run_units
+from elegant_mj.experiments.lazy import plt
 from elegant_mj.experiments.units import unit_spec
 from elegant_mj.experiments.zones import BROAD_RUN, CENTRES, HALF_WINDOW, ZERO_W, zero_zones
 
