@@ -102,7 +102,9 @@ def run_trial(step_fn: int, m_ptr: int, d_ptr: int, sd: np.ndarray, ctrl: np.nda
     stops the loop with outcome -1.
     """
     S.monitor_reset(ts, sd, idx, tp)
-    reflex = 0
+    # int64, not the literal 0: numba would otherwise compile controller_step a second time,
+    # for Literal[int](0), before unifying the loop's type (about 1 s of a cold start).
+    reflex = np.int64(0)
     n_cycles = 0
     n_frames = 0
     last_cycle = s[L.S_CYCLE]
