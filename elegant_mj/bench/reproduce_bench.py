@@ -82,17 +82,23 @@ def run_reproduction(out: Path, cache: Path, workers: int) -> tuple[float, dict[
 
 
 def bench_reproduce(cfg: Config, workers: int | None = None) -> dict[str, Any]:
+    """Cold then warm. The bare `mj_step` cost is measured before and after each run and
+    averaged for it: on a shared or virtual machine it drifts by a quarter within minutes, so
+    one measurement at the start would misstate the later run's physics-limited time."""
     n = workers or os.cpu_count() or 1
-    step_s = bare_step_s(cfg)
-    res: dict[str, Any] = {"workers": n, "bare_mj_step_us": round(step_s * 1e6, 3),
-                           "goal_ratio": 0.8}
+    steps_us = [bare_step_s(cfg)]
+    res: dict[str, Any] = {"workers": n, "goal_ratio": 0.8}
     with tempfile.TemporaryDirectory(prefix="elegant-mj-bench-") as tmp:
         cache = Path(tmp) / "cache"  # empty: no calibration, no compiled loop
         for name in ("cold", "warm"):
             wall, timing = run_reproduction(Path(tmp) / name, cache, n)
+            steps_us.append(bare_step_s(cfg))
+            step_s = 0.5 * (steps_us[-2] + steps_us[-1])
             res[name] = breakdown(timing, wall, n, step_s)
+            res[name]["bare_mj_step_us"] = round(step_s * 1e6, 3)
             a = json.loads((Path(tmp) / name / "results.json").read_text())
             res[name]["results_sha256_16"] = _digest(a)
+    res["bare_mj_step_us_measured"] = [round(x * 1e6, 3) for x in steps_us]
     res["cold_and_warm_results_identical"] = (res["cold"].pop("results_sha256_16")
                                               == res["warm"].pop("results_sha256_16"))
     res["load_average_1min"] = round(os.getloadavg()[0], 2)
