@@ -35,6 +35,20 @@ def bare_step_s(cfg: Config, trials: int = 6, repeats: int = 3) -> float:
     return 1.0 / statistics.median(bare_replay_rate(runner, recorded) for _ in range(repeats))
 
 
+def concurrent_bare_step_s(cfg: Config, n: int) -> float:
+    """`bare_step_s` in `n` processes at once, averaged: what one `mj_step` costs while every
+    core steps, as the workers of a reproduction do (on a virtual machine two busy vCPUs can
+    each be much slower than one)."""
+    if n <= 1:
+        return bare_step_s(cfg)
+    from concurrent.futures import ProcessPoolExecutor
+
+    bare_step_s(cfg)  # calibrate and compile once, before the fork
+    with ProcessPoolExecutor(max_workers=n) as ex:
+        costs = list(ex.map(bare_step_s, [cfg] * n))
+    return statistics.fmean(costs)
+
+
 def breakdown(timing: dict[str, Any], wall_s: float, workers: int,
               step_s: float) -> dict[str, Any]:
     """Where a reproduction's wall time went, from its timing.json."""
@@ -82,17 +96,18 @@ def run_reproduction(out: Path, cache: Path, workers: int) -> tuple[float, dict[
 
 
 def bench_reproduce(cfg: Config, workers: int | None = None) -> dict[str, Any]:
-    """Cold then warm. The bare `mj_step` cost is measured before and after each run and
-    averaged for it: on a shared or virtual machine it drifts by a quarter within minutes, so
-    one measurement at the start would misstate the later run's physics-limited time."""
+    """Cold then warm. The bare `mj_step` cost is measured with every worker's core stepping at
+    once (`concurrent_bare_step_s`), before and after each run, and averaged for it: on a shared
+    or virtual machine it drifts by a quarter within minutes, so one measurement at the start
+    would misstate the later run's physics-limited time."""
     n = workers or os.cpu_count() or 1
-    steps_us = [bare_step_s(cfg)]
+    steps_us = [concurrent_bare_step_s(cfg, n)]
     res: dict[str, Any] = {"workers": n, "goal_ratio": 0.8}
     with tempfile.TemporaryDirectory(prefix="elegant-mj-bench-") as tmp:
         cache = Path(tmp) / "cache"  # empty: no calibration, no compiled loop
         for name in ("cold", "warm"):
             wall, timing = run_reproduction(Path(tmp) / name, cache, n)
-            steps_us.append(bare_step_s(cfg))
+            steps_us.append(concurrent_bare_step_s(cfg, n))
             step_s = 0.5 * (steps_us[-2] + steps_us[-1])
             res[name] = breakdown(timing, wall, n, step_s)
             res[name]["bare_mj_step_us"] = round(step_s * 1e6, 3)
