@@ -20,10 +20,14 @@ class LazyModule:
         self._name = name
         self._setup = setup
 
-    def __getattr__(self, attr: str) -> Any:
+    def load(self) -> Any:
+        """The module, imported now if it was not."""
         if self._setup is not None:
             self._setup()
-        return getattr(importlib.import_module(self._name), attr)
+        return importlib.import_module(self._name)
+
+    def __getattr__(self, attr: str) -> Any:
+        return getattr(self.load(), attr)
 
 
 def _agg() -> None:
@@ -34,3 +38,6 @@ def _agg() -> None:
 
 plt: Any = LazyModule("matplotlib.pyplot", _agg)
 report: Any = LazyModule("elegant_mj.experiments.report")
+"""The claims report; it imports every claims module and, through them, scipy.stats."""
+ANALYSIS: tuple[LazyModule, ...] = (plt, report)
+"""What the analysis imports and a batch does not (about a second)."""

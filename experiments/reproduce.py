@@ -261,13 +261,8 @@ def reproduce(cfg: Config, out: Path, full: bool = False, workers: int | None = 
     return results
 
 
-ANALYSIS_MODULES = ("elegant_mj.experiments.report", "elegant_mj.experiments.claims_weights",
-                    "matplotlib.pyplot")
-"""What the analysis imports (scipy.stats, matplotlib: about a second) and the batch does not."""
-
-
 class _Prefetch:
-    """Imports ANALYSIS_MODULES on a thread while the workers run, instead of serially after
+    """Imports `lazy.ANALYSIS` on a thread while the workers run, instead of serially after
     them. Started only once the pool's workers are forked (`run_units(on_started=...)`), so
     that no worker inherits a module half-imported."""
 
@@ -280,14 +275,11 @@ class _Prefetch:
 
     @staticmethod
     def _run() -> None:
-        import importlib
+        from elegant_mj.experiments.lazy import ANALYSIS
 
-        import matplotlib
-
-        matplotlib.use("Agg")
-        for name in ANALYSIS_MODULES:
+        for module in ANALYSIS:
             with contextlib.suppress(Exception):  # the analysis imports it again, and reports
-                importlib.import_module(name)
+                module.load()
 
     def join(self) -> None:
         if self._thread is not None:

@@ -4,37 +4,21 @@ Both runs are fresh processes sharing one warm cache (calibration and compiled l
 differ only in workers. From each run's `timing.json`: the serial part (start-up, calibration,
 analysis: wall minus the batch's span) and the units' own busy time. The projection for N
 workers is serial + max(busy / N, longest unit): the batch cannot end before its longest unit,
-and the serial part does not shrink. `--sizes` (or $ELEGANT_MJ_REPRODUCE_SIZES) measures other
-sizes the same way.
+and the serial part does not shrink. $ELEGANT_MJ_REPRODUCE_SIZES measures other sizes the same
+way.
 """
 
 from __future__ import annotations
 
 import hashlib
-import json
 import os
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 from typing import Any
 
 PROJECT = (1, 2, 4, 8, 16, 32)
-
-
-def _run(out: Path, cache: Path, workers: int) -> tuple[float, dict[str, Any]]:
-    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
-    env["ELEGANT_MJ_CACHE"] = str(cache)
-    cmd = [sys.executable, "-m", "elegant_mj.cli", "reproduce", "--full", "--out", str(out),
-           "--workers", str(workers)]
-    t = time.perf_counter()
-    r = subprocess.run(cmd, env=env, capture_output=True, text=True)
-    wall = time.perf_counter() - t
-    if r.returncode != 0:
-        raise RuntimeError(f"reproduce --full failed ({r.returncode}): "
-                           f"{r.stderr.strip()[-2000:]}")
-    return wall, json.loads((out / "timing.json").read_text())
 
 
 def summarize(wall: float, timing: dict[str, Any]) -> dict[str, Any]:
@@ -52,19 +36,23 @@ def project(one: dict[str, Any], n: int) -> float:
     return one["serial_s"] + max(one["busy_s"] / n, one["longest_unit_s"])
 
 
-def bench_scaling(workers: tuple[int, ...] = (1, 2), cache: Path | None = None) -> dict[str, Any]:
+def bench_scaling(workers: tuple[int, ...] = (1, 2)) -> dict[str, Any]:
+    from elegant_mj.bench.reproduce_bench import run_reproduction
+
     with tempfile.TemporaryDirectory(prefix="elegant-mj-scaling-") as tmp:
-        cache_dir = cache or Path(tmp) / "cache"
+        cache = Path(tmp) / "cache"
         runs: dict[str, Any] = {}
         digests = set()
         # Warm the cache first (calibration, compiled loop), so that neither run pays for it.
-        subprocess.run([sys.executable, "-m", "elegant_mj.cli", "learn", "--trials", "1",
-                        "--out", str(Path(tmp) / "warm")],
-                       env={**os.environ, "ELEGANT_MJ_CACHE": str(cache_dir)},
-                       capture_output=True, check=True)
+        warm = subprocess.run([sys.executable, "-m", "elegant_mj.cli", "learn", "--trials", "1",
+                               "--out", str(Path(tmp) / "warm")],
+                              env={**os.environ, "ELEGANT_MJ_CACHE": str(cache)},
+                              capture_output=True, text=True)
+        if warm.returncode != 0:
+            raise RuntimeError(f"warming the cache failed: {warm.stderr.strip()[-2000:]}")
         for n in workers:
             out = Path(tmp) / f"w{n}"
-            wall, timing = _run(out, cache_dir, n)
+            wall, timing = run_reproduction(out, cache, n, preset="--full")
             runs[str(n)] = summarize(wall, timing)
             digests.add(hashlib.sha256((out / "results.json").read_bytes()).hexdigest())
     one = runs[str(min(workers))]

@@ -51,7 +51,7 @@ from elegant_mj.logs.messages import (
     weights_schema,
 )
 from elegant_mj.logs.read import LogFileError
-from elegant_mj.logs.scene import LegGeometry, SceneStates, changes, scene_keys, stride_m_of
+from elegant_mj.logs.scene import LegGeometry, SceneStates, changes, scene_keys
 from elegant_mj.sim import kernel as K
 
 GAP_S = 1.0
@@ -104,9 +104,18 @@ class McapRunLogger:
         self.path = Path(path)
         self.cfg = cfg
         self.log_every = log_every_for(cfg) if log_every is None else int(log_every)
-        self.geometry = geometry or LegGeometry.for_run(cfg, calibration)
         self.calibration = calibration
-        self._stride_m = stride_m_of(cfg, calibration) if cfg.course.enabled else None
+        self._stride_m: float | None = None
+        """S, which places a course run's boxes; None without `course.enabled`."""
+        if cfg.course.enabled:
+            if calibration is None:
+                from elegant_mj.sim.calibration import calibrate
+
+                calibration = calibrate(cfg)  # cached on disk
+            self._stride_m = float(meta.calibration_dict(calibration)["stride_m"])
+            self.geometry = geometry or LegGeometry.for_course(cfg, self._stride_m)
+        else:
+            self.geometry = geometry or LegGeometry.from_config(cfg)
         self._gap_ns = _ns(gap_s)
         self._dt = cfg.model.timestep
         try:
@@ -283,7 +292,9 @@ class McapRunLogger:
             before.append((start, "/tf", opening[0, a:b].tobytes()))
             geom, scenes = self.geometry, self._scenes
             if course is not None:
-                geom = self.geometry.with_course(self.cfg, course, self._course_stride())
+                if self._stride_m is None:
+                    raise ValueError("a course trial needs a logger of a course.enabled run")
+                geom = self.geometry.with_course(self.cfg, course, self._stride_m)
                 scenes = SceneStates(geom)
             keys = scene_keys(geom, f)
             before.append((start, "/scene", scenes.message(int(keys[0]), start)))
@@ -307,11 +318,6 @@ class McapRunLogger:
             self._last_weights = w
         self._trials[index] = (start, end, str(record["outcome"]))
         self._next_ns = self._start_after(end)
-
-    def _course_stride(self) -> float:
-        if self._stride_m is None:
-            self._stride_m = stride_m_of(self.cfg, self.calibration)
-        return self._stride_m
 
     def _write(self, before: list[tuple[int, str, bytes]], rows: np.ndarray | None,
                frame_ns: np.ndarray, after: list[tuple[int, str, bytes]]) -> None:

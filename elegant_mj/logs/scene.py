@@ -33,7 +33,7 @@ from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
 from elegant_mj.config import Config
 from elegant_mj.logs.wire import padded_varint_bytes
 from elegant_mj.sim import kernel as K
-from elegant_mj.sim.model import OBSTACLE_HEIGHT_U, build_model
+from elegant_mj.sim.model import build_model
 
 TOUCHED_RGBA = (1.0, 0.82, 0.1, 1.0)
 STANCE_RGBA = (0.25, 0.75, 0.35, 1.0)
@@ -178,43 +178,36 @@ class LegGeometry:
         return cls.from_model(build_model(cfg, obstacles), cfg.model.unit_length)
 
     @classmethod
-    def for_run(cls, cfg: Config, calibration: Any = None) -> LegGeometry:
-        """The scene a run of `cfg` starts from: one obstacle of `trial.scale` or, with
-        `course.enabled`, the course model's boxes and belt (each trial then draws its own
-        course: `with_course`)."""
-        if not cfg.course.enabled:
-            return cls.from_config(cfg)
+    def for_course(cls, cfg: Config, stride_m: float) -> LegGeometry:
+        """The course model's scene (`course.max_obstacles` boxes on the lengthened belt, as
+        `TrialRunner` builds it), each box where it was built: `with_course` then places them
+        for one trial."""
         from elegant_mj.sim import course as C
         from elegant_mj.sim.model import Obstacle
 
-        stride = stride_m_of(cfg, calibration)
-        ghost = [Obstacle(0.2, gap_u=1.0)] * cfg.course.max_obstacles
-        m = build_model(cfg, ghost, belt_end_m=C.belt_end_m(cfg, stride))
-        return cls.from_model(m, cfg.model.unit_length).with_course(
-            cfg, C.make_course([OBSTACLE_HEIGHT_U], [], stride, cfg.model.unit_length), stride)
+        boxes = [Obstacle(0.2, gap_u=1.0)] * cfg.course.max_obstacles
+        m = build_model(cfg, boxes, belt_end_m=C.belt_end_m(cfg, stride_m))
+        return cls.from_model(m, cfg.model.unit_length)
 
     def with_course(self, cfg: Config, course: Any, stride_m: float) -> LegGeometry:
-        """This scene with its boxes where `course` puts them (`sim.course.boxes`), the unused
-        ones hidden: one trial of a course run."""
+        """This scene (of `for_course`) with its boxes where `course` puts them
+        (`sim.course.boxes`) and the unused ones hidden: one trial of a course run."""
         from elegant_mj.sim import course as C
 
-        names = sorted({o[0] for o in self.obstacles} | set(self.hidden), key=_box_index)
-        placed = C.boxes(cfg, course, stride_m, len(names))
-        template = next(e for e in self.entities if e.id == names[0])
-        shown: dict[str, Entity] = {}
-        spans = []
-        for name, (half, pos, on) in zip(names, placed, strict=True):
+        boxes = [e for e in self.entities if e.id.startswith("obstacle")]
+        drawn, spans, hidden = [], [], []
+        for e, (half, pos, on) in zip(boxes, C.boxes(cfg, course, stride_m, len(boxes)),
+                                      strict=True):
             if not on:
+                hidden.append(e.id)
                 continue
             shape = Shape("cube", tuple(float(v) for v in pos), _IDENTITY,
                           tuple(2.0 * float(v) for v in half))
-            shown[name] = Entity(name, template.frame, (shape,), (*template.rgba[:3], 1.0))
-            spans.append((name, float(pos[0] - half[0]), float(pos[0] + half[0])))
-        ents = [shown.pop(e.id, None) if e.id in names else e for e in self.entities]
-        ents = [e for e in ents if e is not None] + list(shown.values())
-        on = {span[0] for span in spans}
-        return dataclasses.replace(self, entities=tuple(ents), obstacles=tuple(spans),
-                                   hidden=tuple(n for n in names if n not in on))
+            drawn.append(Entity(e.id, e.frame, (shape,), e.rgba))
+            spans.append((e.id, float(pos[0] - half[0]), float(pos[0] + half[0])))
+        rest = [e for e in self.entities if not e.id.startswith("obstacle")]
+        return dataclasses.replace(self, entities=(*rest, *drawn), obstacles=tuple(spans),
+                                   hidden=tuple(hidden))
 
     @classmethod
     def from_physics(cls, physics: Any) -> LegGeometry:
@@ -223,21 +216,6 @@ class LegGeometry:
 
     def entity(self, name: str) -> Entity:
         return next(e for e in self.entities if e.id == name)
-
-
-def _box_index(name: str) -> int:
-    return int(name.removeprefix("obstacle") or 0)
-
-
-def stride_m_of(cfg: Config, calibration: Any) -> float:
-    if calibration is None:
-        from elegant_mj.sim.calibration import calibrate
-
-        calibration = calibrate(cfg)  # cached on disk
-    stride = getattr(calibration, "stride_m", None)
-    if stride is None and isinstance(calibration, dict):
-        stride = calibration.get("stride_m")
-    return float(stride)
 
 
 # ---- what the scene shows, frame by frame -------------------------------------------------------

@@ -111,11 +111,15 @@ def max_timeout_s(cfg: Config, stride_m: float) -> float:
     return timeout_s(cfg, longest_course_m(cfg, stride_m) / stride_m)
 
 
+def first_near_m(cfg: Config) -> float:
+    """Belt-frame x of a course's first near face, m: where `build_model` puts the first box."""
+    return FIRST_OBSTACLE_LOCAL_M * (cfg.model.unit_length / XML_UNIT)
+
+
 def belt_end_m(cfg: Config, stride_m: float) -> float:
     """Belt-frame x the belt must reach: the longest course, plus the ground walked past it."""
-    k = cfg.model.unit_length / XML_UNIT
     walk_past = max_timeout_s(cfg, stride_m) * cfg.model.belt_speed * cfg.model.unit_length
-    return FIRST_OBSTACLE_LOCAL_M * k + longest_course_m(cfg, stride_m) + min(walk_past, 3.0)
+    return first_near_m(cfg) + longest_course_m(cfg, stride_m) + min(walk_past, 3.0)
 
 
 def boxes(cfg: Config, course: Course, stride_m: float,
@@ -127,7 +131,7 @@ def boxes(cfg: Config, course: Course, stride_m: float,
         raise ValueError(f"a course of {len(course.obstacles)} obstacles does not fit the "
                          f"model's {n_boxes} boxes")
     k = cfg.model.unit_length / XML_UNIT
-    x0 = FIRST_OBSTACLE_LOCAL_M * k
+    x0 = first_near_m(cfg)
     u = cfg.model.unit_length
     depth = OBSTACLE_DEPTH_M * k
     out = []
@@ -159,7 +163,7 @@ def place(physics: Any, course: Course) -> None:
         m.geom_rbound[gid] = float(np.linalg.norm(half))
         m.geom_aabb[gid, :3] = 0.0
         m.geom_aabb[gid, 3:] = half
-    x0 = FIRST_OBSTACLE_LOCAL_M * cfg.model.unit_length / XML_UNIT
+    x0 = first_near_m(cfg)
     physics.obstacles = list(course.obstacles)
     physics.near_local_m = x0
     physics.far_local_m = x0 + course.far_s[-1] * stride
