@@ -657,8 +657,10 @@ def test_disk_full_mid_run_keeps_finished_trials(base_run, small_fs, capsys):
                  "trial.timeout_cycles=2", "--quiet"])
     one_error_line(capsys.readouterr().err, "no space left")
     assert code == 2
-    # Finished trials stay, in order, and the run resumes once there is room again.
-    lines = (d / "trials.jsonl").read_text().splitlines()
+    # Finished trials stay, in order, and the run resumes once there is room again. The line
+    # whose write ran out of room is torn; resume drops it and re-runs its trial.
+    text = (d / "trials.jsonl").read_text()
+    lines = text[:text.rfind("\n") + 1].splitlines()
     assert lines[:2] == (base_run / "trials.jsonl").read_text().splitlines()
     (small_fs / "filler").unlink()
     assert 2 <= len(lines) < 500

@@ -4,10 +4,13 @@ Outputs in the run directory:
 - `config.toml`: the resolved configuration (re-run with `elegant-mj learn --config`);
 - `calibration.json`: amplitudes and the measured nominal stride S;
 - `trials.jsonl`: one line per trial, flushed as the trial ends;
-- `weights.npy`: the weights after the last finished trial, replaced atomically;
+- `weights.npy`: the weights after the last finished trial, replaced atomically together with
+  the checkpoint;
 - `summary.json`: totals, written at the end (and after an interruption).
-- `checkpoint.npz`: weights and the number of trials they follow, replaced atomically after the
-  trial's line is flushed; resume trusts it over the other two files.
+- `checkpoint.npz`: weights and the number of trials they follow, replaced atomically after a
+  trial's line is flushed: at the start, at most every `CHECKPOINT_EVERY_S` seconds, after the
+  last trial, and when the run stops on an error or an interrupt; resume trusts it over the
+  other two files.
 A run directory can be resumed: finished trials are kept and the run continues from the next
 one with the same result as an uninterrupted run, whenever it was killed (a line written after
 the last checkpoint is dropped and its trial re-run; it comes out the same).
@@ -58,6 +61,13 @@ def _write_json(path: Path, data: Any) -> None:
     write_text_atomic(path, json.dumps(data, indent=2) + "\n")
 
 
+def _save(out: Path, w: np.ndarray, trials: int) -> None:
+    """The checkpoint, then weights.npy: a kill between the two leaves weights.npy behind,
+    never ahead of, the checkpoint that resume trusts."""
+    save_checkpoint(out / "checkpoint.npz", w, trials)
+    save_weights(out / "weights.npy", w)
+
+
 def summarize(records: list[dict[str, Any]], cal: Calibration, cfg: Config,
               wall_s: float) -> RunSummary:
     errors = [r["trial"] for r in records if r["error"]]
@@ -74,6 +84,11 @@ def summarize(records: list[dict[str, Any]], cal: Calibration, cfg: Config,
 __all__ = ["RUN_FILES", "RunSummary", "learn", "load_weights", "save_weights", "summarize"]
 
 TrialHook = Callable[[int, TrialResult, np.ndarray], None]
+
+CHECKPOINT_EVERY_S = 1.0
+"""Seconds of trials a hard kill can lose (they are re-run on resume, with the same result).
+Saving the weights after every trial cost 1.5-5 ms per trial, 12-35 % of a 120-trial run's
+time on this project's machines, for a few ms of trials saved."""
 
 
 def learn(cfg: Config, out: str | Path | None = None, weights: np.ndarray | None = None,
@@ -101,8 +116,6 @@ def learn(cfg: Config, out: str | Path | None = None, weights: np.ndarray | None
         save_toml(cfg, out_dir / "config.toml")
         _write_json(out_dir / "calibration.json", cal.to_dict())
         trials_path = out_dir / "trials.jsonl"
-        if not resume:
-            (out_dir / "checkpoint.npz").unlink(missing_ok=True)
         # Keep the checked prefix: drop a torn line, or one written after the last checkpoint.
         if trials_path.exists():
             if trials_path.stat().st_size > state.keep_bytes:
@@ -116,6 +129,13 @@ def learn(cfg: Config, out: str | Path | None = None, weights: np.ndarray | None
         # A resumed run's log gets every trial of trials.jsonl, re-simulated where it lacks one.
         logger.catch_up(records, calibration=cal, initial_weights=initial_weights)
     runner.stepper.trials_started = start
+    # What the saved checkpoint follows, and the weights after the last flushed line: a run
+    # that stops for any reason saves them, so only a hard kill loses trials.
+    saved = pending = start
+    pending_w = runner.weights.copy()
+    last_save = time.perf_counter()
+    if out_dir is not None:
+        _save(out_dir, pending_w, start)
     bar = None
     if progress:
         from tqdm import tqdm
@@ -132,8 +152,11 @@ def learn(cfg: Config, out: str | Path | None = None, weights: np.ndarray | None
             if fh is not None and out_dir is not None:
                 fh.write(json.dumps(rec) + "\n")
                 fh.flush()
-                save_checkpoint(out_dir / "checkpoint.npz", runner.weights, i + 1)
-                save_weights(out_dir / "weights.npy", runner.weights)
+                pending_w, pending = runner.weights.copy(), i + 1
+                now = time.perf_counter()
+                if now - last_save >= CHECKPOINT_EVERY_S or pending == cfg.run.trials:
+                    _save(out_dir, pending_w, pending)
+                    saved, last_save = pending, now
             if logger is not None:
                 logger.trial(i + 1, res, runner.weights)
             if on_trial is not None:
@@ -149,7 +172,7 @@ def learn(cfg: Config, out: str | Path | None = None, weights: np.ndarray | None
             fh.close()
         summary = summarize(records, cal, cfg, time.perf_counter() - t0)
         if out_dir is not None:
-            if not records:
-                save_weights(out_dir / "weights.npy", runner.weights)
+            if pending > saved:
+                _save(out_dir, pending_w, pending)
             _write_json(out_dir / "summary.json", summary.to_dict())
     return summary
