@@ -168,6 +168,7 @@ def reproduce(cfg: Config, out: Path, full: bool = False, workers: int | None = 
     from tqdm import tqdm
 
     from elegant_mj.sim.calibration import calibrate
+    from elegant_mj.sim.warm_up import prepare_loop
 
     t0 = time.perf_counter()
     sz = resolve_sizes(full, sizes)
@@ -182,11 +183,12 @@ def reproduce(cfg: Config, out: Path, full: bool = False, workers: int | None = 
     save_toml(cfg, out / "config.toml")
     write_text_atomic(out / SIZES_FILE, json.dumps(sz, indent=2, sort_keys=True) + "\n")
     t_c = time.perf_counter()
+    # The compiled loop, here, once: forked pool workers inherit it instead of each compiling
+    # it again (seconds apiece), and the analysis' replays need it anyway.
+    prepare_loop(cfg)
+    t_warm = time.perf_counter() - t_c
     calibrate(cfg)  # once, before the workers; each unit carries it to its worker
-    t_cal = time.perf_counter() - t_c
-    if backend == "process":
-        _warm_up(cfg)
-    t_warm = time.perf_counter() - t_c - t_cal
+    t_cal = time.perf_counter() - t_c - t_warm
 
     z1, z2, z3 = sz["quick_learning"], sz["footstep_variance"], sz["weights_size"]
     c1 = _with(cfg, z1["trials"], EXP1_SCALE)
@@ -314,17 +316,6 @@ def _analysis_pool(workers: int | None) -> Any:
 
     return ProcessPoolExecutor(max_workers=2, mp_context=multiprocessing.get_context("fork"),
                                initializer=die_with_parent, initargs=(os.getpid(),))
-
-
-def _warm_up(cfg: Config) -> None:
-    """Compile the closed loop here, once: forked pool workers inherit it instead of each
-    compiling it again (seconds apiece), and the analysis' replays need it anyway."""
-    from elegant_mj.sim.calibration import calibrate, params_for
-    from elegant_mj.sim.trial import TrialRunner
-
-    params = params_for(cfg, calibrate(cfg))
-    params.learn = False
-    TrialRunner(cfg, params).run(cfg.trial.d0_min, max_steps=1)
 
 
 def _pm(m: float | None, e: float | None) -> str:

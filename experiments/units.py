@@ -64,22 +64,13 @@ def config_of(spec: dict[str, Any]) -> Config:
 
 
 UnitFn = Callable[[dict[str, Any]], dict[str, Any]]
-_READY: set[int] = set()
 
 
-def _ready_s(cfg: Config, cal: Any) -> float:
+def _ready_s(cfg: Config) -> float:
     """Seconds to get the compiled loop ready in this process (load or compile), once."""
-    if os.getpid() in _READY:
-        return 0.0
-    from elegant_mj.sim.calibration import params_for
-    from elegant_mj.sim.trial import TrialRunner
+    from elegant_mj.sim.warm_up import prepare_loop
 
-    t = time.perf_counter()
-    params = params_for(cfg, cal)
-    params.learn = False
-    TrialRunner(cfg, params).run(cfg.trial.d0_min, max_steps=1)
-    _READY.add(os.getpid())
-    return time.perf_counter() - t
+    return prepare_loop(cfg)
 
 
 def _calibration(cfg: Config, spec: dict[str, Any]) -> Any:
@@ -125,7 +116,7 @@ def run_unit(spec: dict[str, Any]) -> dict[str, Any]:
     cfg = config_of(spec)
     cal = _calibration(cfg, spec)
     t_cal = time.perf_counter() - t0
-    t_ready = _ready_s(cfg, cal)
+    t_ready = _ready_s(cfg)
     out = Path(spec["dir"])
     snaps = [int(t) for t in spec.get("snapshots", [])]
 

@@ -53,40 +53,56 @@ def cache_dir() -> Path:
     return (Path(xdg) if xdg else Path.home() / ".cache") / "elegant_mj"
 
 
+def _free_params(cfg: Config, amp: float) -> StepperParams:
+    params = stepper_params(cfg, amp, amp, amp, 1.0, 0.0)
+    params.learn = False
+    params.authority = 0.0
+    return params
+
+
 def _free_runner(cfg: Config, amp: float, bl: float, cycles: int) -> TrialRunner:
     c = dataclasses.replace(cfg, controller=dataclasses.replace(
         cfg.controller, tonic_bl=bl, bl_min=min(bl, cfg.controller.bl_min),
         bl_max=max(bl, cfg.controller.bl_max)))
     c = dataclasses.replace(c, trial=dataclasses.replace(cfg.trial, timeout_cycles=cycles))
-    params = stepper_params(c, amp, amp, amp, 1.0, 0.0)
-    params.learn = False
-    params.authority = 0.0
-    runner = TrialRunner(c, params, obstacles=[], log_every=1)
+    runner = TrialRunner(c, _free_params(c, amp), obstacles=[], log_every=1)
     runner.context = "on the obstacle-free belt (calibration; check the model.* settings)"
     return runner
 
 
-def peak_height_u(cfg: Config, amp: float, bl: float) -> float:
-    """Peak foot height of the steady gait at burst length bl and amplitude amp, u."""
-    runner = _free_runner(cfg, amp, bl, SETTLE_CYCLES)
-    res = runner.run(0.0)
-    f = res.frames
-    assert f is not None
-    late = f[f[:, K.F_TIME] >= (SETTLE_CYCLES - 1) * cfg.controller.period]
-    return float(late[:, K.F_FOOT_Z].max()) / cfg.model.unit_length
+class _Swing:
+    """The steady gait at one burst length, for any amplitude: one runner (model, data and
+    buffers) serves every amplitude a bisection tries, since only the amplitude entries of the
+    controller's parameters change; building one per try was most of calibration's time."""
+
+    def __init__(self, cfg: Config, bl: float) -> None:
+        self.cfg = cfg
+        self.bl = bl
+        self.runner = _free_runner(cfg, 1.0, bl, SETTLE_CYCLES)
+
+    def peak_height_u(self, amp: float) -> float:
+        """Peak foot height of the steady gait at amplitude amp, u."""
+        r = self.runner
+        r.stepper.params = _free_params(r.cfg, amp)
+        r.stepper.p[:] = r.stepper.params.vector()
+        f = r.run(0.0).frames
+        assert f is not None
+        late = f[f[:, K.F_TIME] >= (SETTLE_CYCLES - 1) * self.cfg.controller.period]
+        return float(late[:, K.F_FOOT_Z].max()) / self.cfg.model.unit_length
 
 
-def _bisect_amp(cfg: Config, target_u: float, bl: float, notes: list[str]) -> float:
+def _bisect_amp(swing: _Swing, target_u: float, notes: list[str]) -> float:
+    peak, bl = swing.peak_height_u, swing.bl
     lo, hi = 0.0, 3.0
-    while peak_height_u(cfg, hi, bl) < target_u:
+    while peak(hi) < target_u:
         if hi >= 20.0:
             notes.append(f"peak height {target_u} u is unreachable at bl {bl}: amplitude capped "
-                         f"at 20 (reached {peak_height_u(cfg, 20.0, bl):.3f} u)")
+                         f"at 20 (reached {peak(20.0):.3f} u)")
             return 20.0
         hi = min(hi * 2.0, 20.0)
     for _ in range(30):
         mid = 0.5 * (lo + hi)
-        if peak_height_u(cfg, mid, bl) < target_u:
+        if peak(mid) < target_u:
             lo = mid
         else:
             hi = mid
@@ -120,21 +136,24 @@ def calibrate(cfg: Config, use_cache: bool = True) -> Calibration:
             return Calibration(**data)
         except (ValueError, TypeError):
             pass  # a corrupt cache entry is recomputed
+    from elegant_mj.sim.warm_up import prepare_loop
+
+    prepare_loop(cfg)  # on a cold numba cache, compiled on two cores
     c = cfg.controller
     notes: list[str] = []
-    amp = _bisect_amp(cfg, c.peak_height, c.bl_max, notes)
-    amp_reflex = _bisect_amp(cfg, c.lift_reflex_height, c.bl_max, notes)
-    amp_pp = _bisect_amp(cfg, c.pp_lift_height, c.bl_max, notes)
+    swing = _Swing(cfg, c.bl_max)
+    amp = _bisect_amp(swing, c.peak_height, notes)
+    amp_reflex = _bisect_amp(swing, c.lift_reflex_height, notes)
+    amp_pp = _bisect_amp(swing, c.pp_lift_height, notes)
     stride, stride_sd = measure_stride(cfg, amp)
     if stride <= 0.0:
         raise SimulationError("calibration measured no belt travel per cycle; check model.*")
-    probe = _free_runner(cfg, amp, c.bl_max, 1)
     cal = Calibration(
         key=key, amp=amp, amp_reflex=amp_reflex, amp_pp=amp_pp, stride_m=stride,
-        peak_height_u=peak_height_u(cfg, amp, c.bl_max),
-        reflex_height_u=peak_height_u(cfg, amp_reflex, c.bl_max),
-        pp_height_u=peak_height_u(cfg, amp_pp, c.bl_max),
-        range_offset_m=probe.physics.range_offset_m, stride_sd_m=stride_sd, notes=notes)
+        peak_height_u=swing.peak_height_u(amp),
+        reflex_height_u=swing.peak_height_u(amp_reflex),
+        pp_height_u=swing.peak_height_u(amp_pp),
+        range_offset_m=swing.runner.physics.range_offset_m, stride_sd_m=stride_sd, notes=notes)
     if use_cache:
         try:
             path.parent.mkdir(parents=True, exist_ok=True)

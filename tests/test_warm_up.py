@@ -1,0 +1,58 @@
+"""The closed loop compiled on two cores (a forked child compiles the controller into numba's
+cache): the child's compile is the one used, and trials do not depend on who compiled."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import subprocess
+import sys
+
+from elegant_mj.sim.trial import TrialRunner, d0_for_trial
+
+_SCRIPT = """
+import hashlib, json, sys
+from elegant_mj.config import Config
+from elegant_mj.sim.calibration import Calibration, params_for
+from elegant_mj.sim.trial import TrialRunner, d0_for_trial
+from elegant_mj.sim import warm_up as W
+cfg = Config()
+cached = W.loop_cached()
+W.prepare_loop(cfg)
+fn, sig = W.CONTROLLER
+stats = fn.stats
+cal = Calibration(**json.loads(sys.argv[1]))
+r = TrialRunner(cfg, params_for(cfg, cal), seed=3)
+h = hashlib.sha256()
+for i in range(3):
+    h.update(json.dumps(r.run(d0_for_trial(cfg, 3, i)).record(i + 1)).encode())
+print(json.dumps({"cached": cached, "hits": stats.cache_hits.get(sig, 0),
+                  "misses": stats.cache_misses.get(sig, 0), "digest": h.hexdigest()}))
+"""
+
+
+def _fresh(cache, calibration) -> dict:
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(cache)}
+    r = subprocess.run([sys.executable, "-c", _SCRIPT, json.dumps(calibration.to_dict())],
+                       env=env, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    return json.loads(r.stdout.strip().splitlines()[-1])
+
+
+def test_cold_compile_uses_the_childs_controller_and_changes_no_trial(tmp_path, cfg,
+                                                                      calibration, params):
+    if (os.cpu_count() or 1) < 2:
+        import pytest
+
+        pytest.skip("the controller is compiled in parallel only with a second core")
+    cold = _fresh(tmp_path, calibration)
+    # Loaded from the cache the child wrote, not compiled again here.
+    assert (cold["cached"], cold["hits"], cold["misses"]) == (False, 1, 0)
+    warm = _fresh(tmp_path, calibration)
+    assert warm["cached"] is True
+    r = TrialRunner(cfg, params, seed=3)
+    h = hashlib.sha256()
+    for i in range(3):
+        h.update(json.dumps(r.run(d0_for_trial(cfg, 3, i)).record(i + 1)).encode())
+    assert cold["digest"] == warm["digest"] == h.hexdigest()
