@@ -65,6 +65,16 @@ def bare_replay_rate(runner: TrialRunner, recorded: list[tuple[float, np.ndarray
     return steps / elapsed
 
 
+def _bare_with_timer(runner: TrialRunner, recorded: list[tuple[float, np.ndarray]]) -> float:
+    from elegant_mj.sim.native import profiling_timer
+
+    profiling_timer(True)
+    try:
+        return bare_replay_rate(runner, recorded)
+    finally:
+        profiling_timer(False)
+
+
 def _bare(runner: TrialRunner, steps: int) -> float:
     ph = runner.physics
     ph.reset_trial(6.5)
@@ -91,11 +101,12 @@ def run_bench(cfg: Config | None = None, repeats: int = 5, trials: int = 10) -> 
     runner.run(6.5)  # compile
     recorded = recorded_controls(cfg, cal, trials, 0)
     steps = int(sum(len(c) for _, c in recorded))
-    bare, bare_const, closed = [], [], []
+    bare, bare_const, closed, timed = [], [], [], []
     extra: dict[str, list[float]] = {}
     extras = _extra_paths(cfg, cal, trials)
     for _ in range(repeats):
         bare.append(bare_replay_rate(runner, recorded))
+        timed.append(_bare_with_timer(runner, recorded))
         bare_const.append(_bare(runner, steps))
         # A fresh controller each repeat: the very trajectory whose controls `bare` replays.
         closed.append(_closed(TrialRunner(cfg, params_for(cfg, cal)), trials, 0))
@@ -113,6 +124,9 @@ def run_bench(cfg: Config | None = None, repeats: int = 5, trials: int = 10) -> 
         "closed_loop_steps_per_s": round(c),
         "closed_loop_ratio_to_bare": round(c / b, 3),
         "closed_loop_realtime_factor": round(c * cfg.model.timestep, 1),
+        # What `LegPhysics` saves by turning off the clock mujoco's bindings install
+        # (`native.profiling_timer`): bare steps with it on, as a share of bare steps without.
+        "bare_with_mujoco_timer_ratio": round(statistics.median(timed) / b, 3),
         "repeats": repeats,
         "bare_spread": [round(min(bare)), round(max(bare))],
         "closed_spread": [round(min(closed)), round(max(closed))],

@@ -45,6 +45,28 @@ def _address(name: str) -> int:
 MJ_STEP = _address("mj_step")
 """Address of `void mj_step(const mjModel*, mjData*)` in this process."""
 
+_TIMER = ctypes.c_void_p.in_dll(_lib, "mjcb_time")
+_BINDINGS_TIMER = _TIMER.value
+"""The clock that mujoco's Python bindings (4.x) install as `mjcb_time` when imported."""
+
+
+def profiling_timer(enabled: bool) -> None:
+    """Turn MuJoCo's per-stage profiling timers (`MjData.timer`) on or off, process-wide.
+
+    With a timer installed, every `mj_step` reads the clock at the start and end of each
+    pipeline stage: on this small model that was 20 % of a step (3.8 vs 3.05 us in one
+    process, `elegant-mj bench` prints it). Nothing here reads `MjData.timer`, so `LegPhysics`
+    turns it off; the physics does not depend on it (a test checks trials bit for bit). A
+    timer installed with `mujoco.set_mjcb_time(f)` is the user's and is left alone.
+    """
+    if mujoco.get_mjcb_time() is not None:
+        return
+    _TIMER.value = _BINDINGS_TIMER if enabled else None
+
+
+def profiling_timer_on() -> bool:
+    return _TIMER.value is not None
+
 
 @intrinsic
 def call_model_data(typingctx, fn, m, d):  # type: ignore[no-untyped-def]

@@ -13,6 +13,7 @@ from dm_control.mujoco.wrapper import MjModel
 from elegant_mj.config import Config
 from elegant_mj.sim import sensing as S
 from elegant_mj.sim.model import FIRST_OBSTACLE_LOCAL_M, XML_UNIT, Obstacle, build_model
+from elegant_mj.sim.native import profiling_timer
 
 
 class LegPhysics(dm_mujoco.Physics):
@@ -35,6 +36,7 @@ class LegPhysics(dm_mujoco.Physics):
 
     def configure(self, cfg: Config, obstacles: list[Obstacle], stride_m: float) -> None:
         """Build the index maps into sensordata and the trial parameters, once."""
+        profiling_timer(False)  # a fifth of every step's cost, for figures nothing reads
         self.cfg = cfg
         self.obstacles = list(obstacles)
         m = self.model.ptr
