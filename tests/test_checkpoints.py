@@ -4,6 +4,7 @@ and resume re-runs them with the same result; any other stop saves every flushed
 from __future__ import annotations
 
 import copy
+import json
 import shutil
 
 import numpy as np
@@ -75,3 +76,55 @@ def test_checkpoints_follow_the_clock(tmp_path, cfg, calibration, monkeypatch):
     monkeypatch.setattr(R, "CHECKPOINT_EVERY_S", float("inf"))
     R.learn(c, tmp_path / "ends", calibration=calibration)
     assert saves == [0, 5]
+
+
+def test_an_interrupt_while_a_line_is_written_waits_for_it(tmp_path, cfg, calibration,
+                                                          monkeypatch):
+    import signal
+    import threading
+    import time
+
+    c = copy.deepcopy(cfg)
+    c.run.trials = 5
+    run = tmp_path / "run"
+
+    class Interrupting:
+        """trials.jsonl, with a SIGTERM arriving just after its 2nd line is written."""
+
+        def __init__(self, fh):
+            self.fh, self.lines = fh, 0
+
+        def write(self, text):
+            self.lines += 1
+            return self.fh.write(text)
+
+        def flush(self):
+            self.fh.flush()
+            if self.lines == 2:
+                # As the kernel may do with a signal sent to the process: hand it to another
+                # thread, which blocks nothing; Python runs the handler in the main thread.
+                signal.pthread_kill(other.ident, signal.SIGTERM)
+                time.sleep(0.05)  # time for that thread to take it (and Python to see it)
+
+        def close(self):
+            self.fh.close()
+
+    def stop(_signum, _frame):
+        raise _Stop
+
+    monkeypatch.setattr(R, "open", lambda *a, **k: Interrupting(open(*a, **k)), raising=False)
+    # Another thread, as tqdm's monitor or a pool's manager.
+    done = threading.Event()
+    other = threading.Thread(target=done.wait, daemon=True)
+    other.start()
+    old = signal.signal(signal.SIGTERM, stop)
+    try:
+        with pytest.raises(_Stop):
+            R.learn(c, run, calibration=calibration)
+    finally:
+        signal.signal(signal.SIGTERM, old)
+        done.set()
+    lines = (run / "trials.jsonl").read_text().splitlines()
+    summary = json.loads((run / "summary.json").read_text())
+    _, done = load_checkpoint(run / "checkpoint.npz", c.controller.n_cells)
+    assert summary["trials"] == len(lines) == done == 2

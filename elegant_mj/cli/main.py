@@ -400,5 +400,17 @@ def main(argv: list[str] | None = None) -> int:
     return run_guarded(_run, argv)
 
 
+def entry() -> None:
+    """The `elegant-mj` console command: `main`, then exit without the interpreter's last
+    garbage collections. numba, scipy and matplotlib leave about a million objects, which
+    teardown collected several times over, 0.4 s of every command's wall time; frozen, they
+    are left to the operating system. Every file is closed by then (`main` closes its own)."""
+    code = main()
+    import gc
+
+    gc.freeze()
+    sys.exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    entry()

@@ -6,23 +6,15 @@ from __future__ import annotations
 import contextlib
 import signal
 import threading
-from collections.abc import Iterator
 from typing import Any
 
+from elegant_mj.files import signals_held
 
-@contextlib.contextmanager
-def signals_deferred() -> Iterator[None]:
+
+def signals_deferred() -> contextlib.AbstractContextManager[None]:
     """Hold SIGINT and SIGTERM for the duration: they are delivered (and raise) right after, so
     a trial's messages are either all handed to the writer or none are."""
-    if (not hasattr(signal, "pthread_sigmask")
-            or threading.current_thread() is not threading.main_thread()):
-        yield
-        return
-    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
-    try:
-        yield
-    finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+    return signals_held()
 
 
 def _sigterm_to_interrupt(signum: int, frame: object) -> None:

@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from elegant_mj.config import Config, save_toml
-from elegant_mj.files import write_text_atomic
+from elegant_mj.files import signals_held, write_text_atomic
 from elegant_mj.sim.calibration import Calibration, calibrate, params_for
 from elegant_mj.sim.run_files import (
     RUN_FILES,
@@ -148,11 +148,16 @@ def learn(cfg: Config, out: str | Path | None = None, weights: np.ndarray | None
             d0 = d0_for_trial(cfg, cfg.run.seed, i)
             res = runner.run(d0)
             rec = res.record(i + 1)
-            records.append(rec)
-            if fh is not None and out_dir is not None:
-                fh.write(json.dumps(rec) + "\n")
-                fh.flush()
-                pending_w, pending = runner.weights.copy(), i + 1
+            line = json.dumps(rec) + "\n"
+            # A signal here waits for the line: the trial is in trials.jsonl, the summary
+            # and the pending checkpoint together, or in none of them.
+            with signals_held():
+                if fh is not None:
+                    fh.write(line)
+                    fh.flush()
+                    pending_w, pending = runner.weights.copy(), i + 1
+                records.append(rec)
+            if out_dir is not None:
                 now = time.perf_counter()
                 if now - last_save >= CHECKPOINT_EVERY_S or pending == cfg.run.trials:
                     _save(out_dir, pending_w, pending)
