@@ -26,7 +26,7 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from elegant_mj.experiments.seed_replays import exp1_extras
+from elegant_mj.experiments.seed_replays import finish_extras, submit_replays
 
 if TYPE_CHECKING:
     from elegant_mj.experiments import report as R
@@ -226,12 +226,15 @@ def reproduce(cfg: Config, out: Path, full: bool = False, workers: int | None = 
         # Experiments 2 and 3 are analysed (tables, bootstraps, figures) in two forked
         # processes while this one does Experiment 1 and its replays: seconds of serial work
         # that would otherwise leave the other core idle.
+        # Each seed's replays go to the same pool, behind them, so that they run while this
+        # process draws Experiment 1's figures.
         with _analysis_pool(workers) as ex:
             f2 = ex.submit(E2.analyse, c2, d2, p2)
             f3 = ex.submit(E3.analyse, c3, d3, p3)
+            replays = submit_replays(c1, d1, z1["seeds"], workers, executor=ex)
             s1 = E1.run(c1, d1, seeds=z1["seeds"], workers=workers, resume=True,
                         backend=backend, address=address, progress=False)
-            s1["extra"] = exp1_extras(c1, d1, z1["seeds"], workers)  # every seed's replays
+            s1["extra"] = finish_extras(c1, d1, z1["seeds"], replays)  # every seed's replays
             (d1 / "summary.json").write_text(json.dumps(s1, indent=2) + "\n")
             steps.update(1)
             s2 = f2.result()
@@ -306,7 +309,7 @@ class _Inline:
 
 
 def _analysis_pool(workers: int | None) -> Any:
-    """Two forked processes for the analyses, or inline ones with `--workers 1`."""
+    """Two forked processes for the analyses and replays, or inline ones with `--workers 1`."""
     if workers == 1 or (os.cpu_count() or 1) < 2:
         return _Inline()
     import multiprocessing

@@ -56,24 +56,35 @@ def seed_replay(cfg: Config, run_dir: Path, seed: int) -> dict[str, Any]:
             "fig4": fig4}
 
 
-def exp1_extras(cfg: Config, d: Path, seeds: int, workers: int | None = None) -> dict[str, Any]:
-    """Every seed's error trials and replays (the §4.1 claims), and the pooled error rate.
+def seed_dirs(d: Path, seeds: int) -> list[Path]:
+    return [d / f"seed-{s:03d}" for s in range(seeds)]
 
-    The replays (ten trials per seed) run on a local process pool of `workers`; each is
-    deterministic, so the result does not depend on how many."""
-    from concurrent.futures import ProcessPoolExecutor
 
-    from elegant_mj.experiments import quick_learning as E1
-
-    dirs = [d / f"seed-{s:03d}" for s in range(seeds)]
-    err = E1.error_matrix(dirs, cfg.run.trials)
-    after40 = float(err[:, 40:].mean()) if err.shape[1] > 40 else None
+def submit_replays(cfg: Config, d: Path, seeds: int, workers: int | None = None,
+                   executor: Any = None) -> list[Any]:
+    """Every seed's replays (ten trials each, for the §4.1 claims), started: on `executor` if
+    given (so that the caller can do other work meanwhile), else on a local pool of `workers`.
+    A list of futures, or of results; each replay is deterministic, so they do not depend on
+    where they ran."""
+    dirs = seed_dirs(d, seeds)
+    if executor is not None:
+        return [executor.submit(seed_replay, cfg, dd, s) for s, dd in enumerate(dirs)]
     n = min(seeds, workers or os.cpu_count() or 1)
     if n > 1:
+        from concurrent.futures import ProcessPoolExecutor
+
         with ProcessPoolExecutor(max_workers=n) as ex:
-            per_seed = list(ex.map(seed_replay, [cfg] * seeds, dirs, range(seeds)))
-    else:
-        per_seed = [seed_replay(cfg, dd, s) for s, dd in enumerate(dirs)]
+            return list(ex.map(seed_replay, [cfg] * seeds, dirs, range(seeds)))
+    return [seed_replay(cfg, dd, s) for s, dd in enumerate(dirs)]
+
+
+def finish_extras(cfg: Config, d: Path, seeds: int, replays: list[Any]) -> dict[str, Any]:
+    """Every seed's error trials and replays, and the pooled error rate."""
+    from elegant_mj.experiments import quick_learning as E1
+
+    err = E1.error_matrix(seed_dirs(d, seeds), cfg.run.trials)
+    after40 = float(err[:, 40:].mean()) if err.shape[1] > 40 else None
+    per_seed = [r.result() if hasattr(r, "result") else r for r in replays]
     return {"error_rate_after_40": None if after40 is None else round(after40, 6),
             "error_trials": [[int(t) + 1 for t in np.flatnonzero(row)] for row in err],
             "per_seed": per_seed}

@@ -116,17 +116,24 @@ def run_bench(cfg: Config | None = None, repeats: int = 5, trials: int = 10) -> 
         getattr(fn, "close", lambda: None)()  # worker processes of the vector env
     b = statistics.median(bare)
     c = statistics.median(closed)
+
+    def ratio(xs: list[float]) -> float:
+        # Each repeat measures every path within a few seconds of its own bare figure; the
+        # median of those paired ratios moves far less with the machine's drift than a ratio
+        # of medians taken minutes apart.
+        return round(statistics.median(x / y for x, y in zip(xs, bare, strict=True)), 3)
+
     out: dict[str, Any] = {
         "model": {"timestep_s": cfg.model.timestep, "nq": runner.physics.model.nq,
                   "scale": cfg.trial.scale},
         "bare_mj_step_steps_per_s": round(b),
         "bare_constant_ctrl_steps_per_s": round(statistics.median(bare_const)),
         "closed_loop_steps_per_s": round(c),
-        "closed_loop_ratio_to_bare": round(c / b, 3),
+        "closed_loop_ratio_to_bare": ratio(closed),
         "closed_loop_realtime_factor": round(c * cfg.model.timestep, 1),
         # What `LegPhysics` saves by turning off the clock mujoco's bindings install
         # (`native.profiling_timer`): bare steps with it on, as a share of bare steps without.
-        "bare_with_mujoco_timer_ratio": round(statistics.median(timed) / b, 3),
+        "bare_with_mujoco_timer_ratio": ratio(timed),
         "repeats": repeats,
         "bare_spread": [round(min(bare)), round(max(bare))],
         "closed_spread": [round(min(closed)), round(max(closed))],
@@ -140,9 +147,10 @@ def run_bench(cfg: Config | None = None, repeats: int = 5, trials: int = 10) -> 
             out[name] = round(v, 3)
             continue
         out[f"{name}_steps_per_s"] = round(v)
-        out[f"{name}_ratio_to_bare"] = round(v / b, 3)
+        out[f"{name}_ratio_to_bare"] = ratio(vals)
         if name == "logging":
-            out["logging_overhead_fraction"] = round(c / v - 1.0, 3)
+            out["logging_overhead_fraction"] = round(statistics.median(
+                x / y - 1.0 for x, y in zip(closed, vals, strict=True)), 3)
     return out
 
 
