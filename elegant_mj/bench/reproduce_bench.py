@@ -96,25 +96,34 @@ def run_reproduction(out: Path, cache: Path, workers: int,
     return wall, json.loads((out / "timing.json").read_text())
 
 
+SAMPLES = 3
+"""Bare-cost measurements (each about 0.6 s) before and after every run."""
+
+
 def bench_reproduce(cfg: Config, workers: int | None = None) -> dict[str, Any]:
     """Cold then warm. The bare `mj_step` cost is measured with every worker's core stepping at
-    once (`concurrent_bare_step_s`), before and after each run, and averaged for it: on a shared
-    or virtual machine it drifts by a quarter within minutes, so one measurement at the start
-    would misstate the later run's physics-limited time."""
+    once (`concurrent_bare_step_s`), `SAMPLES` times before and after each run, and the run is
+    set against the median of those: on a shared or virtual machine it drifts by a quarter
+    within minutes and single samples spike by half, so one measurement at the start, or a
+    mean of one before and one after, would misstate a run's physics-limited time."""
     n = workers or os.cpu_count() or 1
-    steps_us = [concurrent_bare_step_s(cfg, n)]
+
+    def samples() -> list[float]:
+        return [concurrent_bare_step_s(cfg, n) for _ in range(SAMPLES)]
+
+    steps_us = [samples()]
     res: dict[str, Any] = {"workers": n, "goal_ratio": 0.8}
     with tempfile.TemporaryDirectory(prefix="elegant-mj-bench-") as tmp:
         cache = Path(tmp) / "cache"  # empty: no calibration, no compiled loop
         for name in ("cold", "warm"):
             wall, timing = run_reproduction(Path(tmp) / name, cache, n)
-            steps_us.append(concurrent_bare_step_s(cfg, n))
-            step_s = 0.5 * (steps_us[-2] + steps_us[-1])
+            steps_us.append(samples())
+            step_s = statistics.median(steps_us[-2] + steps_us[-1])
             res[name] = breakdown(timing, wall, n, step_s)
             res[name]["bare_mj_step_us"] = round(step_s * 1e6, 3)
             a = json.loads((Path(tmp) / name / "results.json").read_text())
             res[name]["results_sha256_16"] = _digest(a)
-    res["bare_mj_step_us_measured"] = [round(x * 1e6, 3) for x in steps_us]
+    res["bare_mj_step_us_measured"] = [[round(x * 1e6, 3) for x in xs] for xs in steps_us]
     res["cold_and_warm_results_identical"] = (res["cold"].pop("results_sha256_16")
                                               == res["warm"].pop("results_sha256_16"))
     res["load_average_1min"] = round(os.getloadavg()[0], 2)
