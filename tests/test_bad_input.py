@@ -714,6 +714,34 @@ def test_signal_mid_run_exit_code_and_resume(sig, code, base_run, tmp_path):
         (base_run / "trials.jsonl").read_text().splitlines()
 
 
+def _children(pid: int) -> list[int]:
+    try:
+        return [int(c) for c in Path(f"/proc/{pid}/task/{pid}/children").read_text().split()]
+    except OSError:
+        return []
+
+
+def test_signal_during_a_cold_compile(tmp_path):
+    # SIGTERM while the loop compiles (the forked child that compiles the controller is
+    # alive): numba's LLVM callbacks used to swallow the interrupt with a traceback and leave
+    # a half-compiled function ("internal error"); now it waits for the compile.
+    if (os.cpu_count() or 1) < 2 or not Path(f"/proc/{os.getpid()}/task").is_dir():
+        pytest.skip("the parallel compile needs a second core (and /proc to see it)")
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "numba")}
+    proc = _spawn(["learn", "--out", str(tmp_path / "r"), "--trials", "10000", "--quiet"],
+                  tmp_path, env=env)
+    t = time.monotonic()
+    while not _children(proc.pid):
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() - t < 60, "the compile never forked its child"
+        time.sleep(0.01)
+    time.sleep(0.5)  # into the parent's compile, mostly LLVM's code generation
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 143, err
+    one_error_line(err, "interrupted by SIGTERM")
+
+
 def test_signal_during_startup_and_twice(tmp_path):
     # SIGTERM while the command is still importing/calibrating, then a second one.
     proc = _spawn(["learn", "--out", str(tmp_path / "r"), "--trials", "10000", "--quiet"],

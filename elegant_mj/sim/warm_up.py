@@ -22,6 +22,7 @@ from elegant_mj.config import Config
 from elegant_mj.controllers import _jit
 from elegant_mj.controllers import layout as L
 from elegant_mj.controllers.stepper import controller_reset, controller_step
+from elegant_mj.files import signals_held
 from elegant_mj.sim import kernel as K
 from elegant_mj.sim import sensing as S
 
@@ -61,23 +62,27 @@ def prepare_loop(cfg: Config) -> float:
         _READY = True
         return 0.0
     t = time.perf_counter()
-    if (not loop_cached() and (os.cpu_count() or 1) > 1 and hasattr(os, "fork")
-            and threading.active_count() == 1):
-        pid = os.fork()
-        if pid == 0:  # the child: compile into the cache, then leave without clean-up
-            code = 1
+    # A signal is held until the compile is done (seconds at most): raised inside numba, it
+    # lands in one of LLVM's ctypes callbacks, which swallow it with a traceback and leave the
+    # half-compiled function broken ("no compiled object yet"), instead of one clean line.
+    with signals_held():
+        if (not loop_cached() and (os.cpu_count() or 1) > 1 and hasattr(os, "fork")
+                and threading.active_count() == 1):
+            pid = os.fork()
+            if pid == 0:  # the child: compile into the cache, then leave without clean-up
+                code = 1
+                try:
+                    fn, sig = CONTROLLER
+                    fn.compile(sig)
+                    code = 0
+                finally:
+                    os._exit(code)
             try:
-                fn, sig = CONTROLLER
-                fn.compile(sig)
-                code = 0
+                for fn, sig in SENSING:
+                    fn.compile(sig)
             finally:
-                os._exit(code)
-        try:
-            for fn, sig in SENSING:
-                fn.compile(sig)
-        finally:
-            os.waitpid(pid, 0)
-    _run_one_step(cfg)
+                os.waitpid(pid, 0)
+        _run_one_step(cfg)
     _READY = True
     return time.perf_counter() - t
 
