@@ -223,15 +223,13 @@ def reproduce(cfg: Config, out: Path, full: bool = False, workers: int | None = 
         for d, c in ((d2, c2), (d3, c3)):
             d.mkdir(parents=True, exist_ok=True)
             save_toml(c, d / "config.toml")
-        # Experiments 2 and 3 are analysed (tables, bootstraps, figures) in two forked
-        # processes while this one does Experiment 1 and its replays: seconds of serial work
-        # that would otherwise leave the other core idle.
-        # Each seed's replays go to the same pool, behind them, so that they run while this
-        # process draws Experiment 1's figures.
+        # Experiments 2 and 3 (tables, bootstraps, figures) and then each seed's replays run
+        # in two forked processes while this one draws Experiment 1's figures: seconds of
+        # serial work that would otherwise leave the other core idle.
         with _analysis_pool(workers) as ex:
             f2 = ex.submit(E2.analyse, c2, d2, p2)
             f3 = ex.submit(E3.analyse, c3, d3, p3)
-            replays = submit_replays(c1, d1, z1["seeds"], workers, executor=ex)
+            replays = submit_replays(c1, d1, z1["seeds"], ex)
             s1 = E1.run(c1, d1, seeds=z1["seeds"], workers=workers, resume=True,
                         backend=backend, address=address, progress=False)
             s1["extra"] = finish_extras(c1, d1, z1["seeds"], replays)  # every seed's replays

@@ -9,7 +9,6 @@ walk-on past the obstacle for the relaxation).
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 from typing import Any
 
@@ -60,22 +59,11 @@ def seed_dirs(d: Path, seeds: int) -> list[Path]:
     return [d / f"seed-{s:03d}" for s in range(seeds)]
 
 
-def submit_replays(cfg: Config, d: Path, seeds: int, workers: int | None = None,
-                   executor: Any = None) -> list[Any]:
-    """Every seed's replays (ten trials each, for the §4.1 claims), started: on `executor` if
-    given (so that the caller can do other work meanwhile), else on a local pool of `workers`.
-    A list of futures, or of results; each replay is deterministic, so they do not depend on
-    where they ran."""
-    dirs = seed_dirs(d, seeds)
-    if executor is not None:
-        return [executor.submit(seed_replay, cfg, dd, s) for s, dd in enumerate(dirs)]
-    n = min(seeds, workers or os.cpu_count() or 1)
-    if n > 1:
-        from concurrent.futures import ProcessPoolExecutor
-
-        with ProcessPoolExecutor(max_workers=n) as ex:
-            return list(ex.map(seed_replay, [cfg] * seeds, dirs, range(seeds)))
-    return [seed_replay(cfg, dd, s) for s, dd in enumerate(dirs)]
+def submit_replays(cfg: Config, d: Path, seeds: int, executor: Any) -> list[Any]:
+    """Every seed's replays (ten trials each, for the §4.1 claims), submitted to `executor`
+    so that the caller can do other work meanwhile: their futures. Each replay is
+    deterministic, so the results do not depend on where they ran."""
+    return [executor.submit(seed_replay, cfg, dd, s) for s, dd in enumerate(seed_dirs(d, seeds))]
 
 
 def finish_extras(cfg: Config, d: Path, seeds: int, replays: list[Any]) -> dict[str, Any]:
@@ -84,7 +72,7 @@ def finish_extras(cfg: Config, d: Path, seeds: int, replays: list[Any]) -> dict[
 
     err = E1.error_matrix(seed_dirs(d, seeds), cfg.run.trials)
     after40 = float(err[:, 40:].mean()) if err.shape[1] > 40 else None
-    per_seed = [r.result() if hasattr(r, "result") else r for r in replays]
+    per_seed = [r.result() for r in replays]
     return {"error_rate_after_40": None if after40 is None else round(after40, 6),
             "error_trials": [[int(t) + 1 for t in np.flatnonzero(row)] for row in err],
             "per_seed": per_seed}

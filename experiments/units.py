@@ -66,13 +66,6 @@ def config_of(spec: dict[str, Any]) -> Config:
 UnitFn = Callable[[dict[str, Any]], dict[str, Any]]
 
 
-def _ready_s(cfg: Config) -> float:
-    """Seconds to get the compiled loop ready in this process (load or compile), once."""
-    from elegant_mj.sim.warm_up import prepare_loop
-
-    return prepare_loop(cfg)
-
-
 def _calibration(cfg: Config, spec: dict[str, Any]) -> Any:
     """The calibration the client computed and shipped with the spec, if it is this
     configuration's; else this machine's cached (or a fresh) one."""
@@ -110,13 +103,14 @@ def run_unit(spec: dict[str, Any]) -> dict[str, Any]:
     from elegant_mj.logs.run_logger import optional_logger
     from elegant_mj.sim.runner import learn
     from elegant_mj.sim.trial import TrialRunner, d0_for_trial
+    from elegant_mj.sim.warm_up import prepare_loop
 
     t_start = time.time()
     t0 = time.perf_counter()
     cfg = config_of(spec)
     cal = _calibration(cfg, spec)
     t_cal = time.perf_counter() - t0
-    t_ready = _ready_s(cfg)
+    t_ready = prepare_loop(cfg)  # load or compile, once per process
     out = Path(spec["dir"])
     snaps = [int(t) for t in spec.get("snapshots", [])]
 

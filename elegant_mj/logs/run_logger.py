@@ -35,6 +35,7 @@ from mcap_protobuf.schema import build_file_descriptor_set
 
 import foxglove
 from elegant_mj.config import Config
+from elegant_mj.files import signals_held
 from elegant_mj.logs import metadata as meta
 from elegant_mj.logs import resume as R
 from elegant_mj.logs import signals as sig
@@ -209,7 +210,7 @@ class McapRunLogger:
         prev, self._prev = self._prev, None
         if prev is None:
             return
-        with sig.signals_deferred():
+        with signals_held():
             last = R.copy_before(prev, lambda topic, data, t: self._log[topic](data, t, None),
                                  first, self._note_copied)
             self._w.flush()
@@ -310,7 +311,7 @@ class McapRunLogger:
         after.append((end, "/trial", to_json(record)))
         after.sort(key=lambda m: m[0])  # stable: same-time messages keep their order
         # Ctrl-C waits the few ms until the trial is in the file: all of it or none.
-        with sig.signals_deferred():
+        with signals_held():
             self._write(before, rows, frame_ns, after)
             self._w.flush()
         self._errors = errors
@@ -378,7 +379,7 @@ class McapRunLogger:
                 self._w.write_metadata("trials", {
                     str(k): f"{s / 1e9:.3f} {e / 1e9:.3f} {o}"
                     for k, (s, e, o) in sorted(self._trials.items())})
-            with sig.signals_deferred():
+            with signals_held():
                 self._w.close()
         finally:
             sig.restore_sigterm(self._old_sigterm)

@@ -1,5 +1,5 @@
-"""Signals around log writes: a trial goes into the file whole or not at all, and SIGTERM closes
-the log like Ctrl-C does."""
+"""SIGTERM closes a log like Ctrl-C does (a trial goes into the file whole or not at all: the
+logger holds signals around each with `files.signals_held`)."""
 
 from __future__ import annotations
 
@@ -7,14 +7,6 @@ import contextlib
 import signal
 import threading
 from typing import Any
-
-from elegant_mj.files import signals_held
-
-
-def signals_deferred() -> contextlib.AbstractContextManager[None]:
-    """Hold SIGINT and SIGTERM for the duration: they are delivered (and raise) right after, so
-    a trial's messages are either all handed to the writer or none are."""
-    return signals_held()
 
 
 def _sigterm_to_interrupt(signum: int, frame: object) -> None:

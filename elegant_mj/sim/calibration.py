@@ -136,9 +136,6 @@ def calibrate(cfg: Config, use_cache: bool = True) -> Calibration:
             return Calibration(**data)
         except (ValueError, TypeError):
             pass  # a corrupt cache entry is recomputed
-    from elegant_mj.sim.warm_up import prepare_loop
-
-    prepare_loop(cfg)  # on a cold numba cache, compiled on two cores
     c = cfg.controller
     notes: list[str] = []
     swing = _Swing(cfg, c.bl_max)

@@ -39,7 +39,6 @@ from elegant_mj.sim.run_files import (
     save_weights,
 )
 from elegant_mj.sim.trial import TrialResult, TrialRunner, d0_for_trial
-from elegant_mj.sim.warm_up import prepare_loop
 
 
 @dataclass
@@ -111,7 +110,6 @@ def learn(cfg: Config, out: str | Path | None = None, weights: np.ndarray | None
     if out_dir is not None:
         state = check_run_dir(cfg, out_dir, resume, weights)
         records, weights = state.records, state.weights
-    prepare_loop(cfg)  # compiled with signals held, on two cores when the cache is cold
     cal = calibration or calibrate(cfg)
     if out_dir is not None:
         out_dir.mkdir(parents=True, exist_ok=True)

@@ -18,6 +18,7 @@ from elegant_mj.sim.course import Course
 from elegant_mj.sim.model import Obstacle
 from elegant_mj.sim.native import MJ_STEP
 from elegant_mj.sim.physics import LegPhysics
+from elegant_mj.sim.warm_up import prepare_loop
 
 
 @dataclass
@@ -74,6 +75,7 @@ class TrialRunner:
 
     def __init__(self, cfg: Config, params: StepperParams, obstacles: list[Obstacle] | None = None,
                  weights: np.ndarray | None = None, seed: int = 0, log_every: int = 0) -> None:
+        prepare_loop(cfg)  # once per process: signals held, on two cores when the cache is cold
         self.cfg = cfg
         self.course_mode = cfg.course.enabled and obstacles is None
         """Each trial runs a course drawn from (seed, trial) (`course.enabled`)."""

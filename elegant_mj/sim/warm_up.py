@@ -1,4 +1,5 @@
-"""The compiled closed loop, made ready in this process before anything runs it.
+"""The compiled closed loop, made ready in this process before anything runs it (every
+`TrialRunner` calls `prepare_loop`; `reproduce` calls it itself before forking its workers).
 
 With a warm numba cache this only loads it (about 0.4 s). On a cold one, numba compiles
 `run_trial` and every jitted function it calls one after another, on one core, for about
@@ -27,6 +28,7 @@ from elegant_mj.sim import kernel as K
 from elegant_mj.sim import sensing as S
 
 _READY = False
+_BUSY = False
 
 _F1 = typeof(np.zeros(1))
 _I1 = typeof(np.zeros(1, dtype=np.int64))
@@ -57,10 +59,11 @@ def prepare_loop(cfg: Config) -> float:
     The controller is compiled in a forked child only when that is safe and useful: the cache
     is cold, there is a second core, and this process runs no other thread (a fork copies only
     the calling thread, so locks held by others would stay locked in the child)."""
-    global _READY
-    if _READY or K.run_trial.signatures:  # ready already, or inherited from a forking parent
-        _READY = True
+    global _READY, _BUSY
+    if _READY or _BUSY or K.run_trial.signatures:  # ready, getting ready, or inherited
+        _READY = _READY or bool(K.run_trial.signatures)
         return 0.0
+    _BUSY = True  # the one-step trial below builds a TrialRunner, which calls this again
     t = time.perf_counter()
     # A signal is held until the compile is done (seconds at most): raised inside numba, it
     # lands in one of LLVM's ctypes callbacks, which swallow it with a traceback and leave the
@@ -82,7 +85,10 @@ def prepare_loop(cfg: Config) -> float:
                     fn.compile(sig)
             finally:
                 os.waitpid(pid, 0)
-        _run_one_step(cfg)
+        try:
+            _run_one_step(cfg)
+        finally:
+            _BUSY = False
     _READY = True
     return time.perf_counter() - t
 
