@@ -3,7 +3,7 @@
 The experiment modules are imported to plan their runs long before they draw or grade anything;
 importing pyplot and scipy.stats (through the report) then would put about a second on the
 serial start of `reproduce`, before its workers start. `reproduce` imports them on a thread
-while the workers run instead (`reproduce._Prefetch`).
+while the workers run instead (`analysis_pool.Prefetch`).
 """
 
 from __future__ import annotations

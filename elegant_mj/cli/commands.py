@@ -1,0 +1,203 @@
+"""The handlers of the `elegant-mj` commands: each resolves its configuration from the parsed
+flags, checks its paths and calls the library."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import re
+from pathlib import Path
+
+from elegant_mj.cli.paths import check_out_dir, check_out_file, check_run_file
+from elegant_mj.config import Config, apply_overrides, load_toml, resolve, set_value, validate
+from elegant_mj.errors import ConfigError, ResumeError
+
+
+def _resolve(args: argparse.Namespace, base: Config | None = None, **fields: object) -> Config:
+    """Preset (or `base`), TOML file, `--set`, then the command's own flags; validated."""
+    if base is not None:
+        cfg = base
+        apply_overrides(cfg, args.overrides)
+    else:
+        cfg = resolve(args.preset or "default", args.config, args.overrides)
+    for key, value in fields.items():
+        if value is not None:
+            set_value(cfg, key, value)
+    return validate(cfg)
+
+
+def _resume_base(args: argparse.Namespace, out: Path) -> Config | None:
+    """On --resume without --preset or --config, the run's own config.toml is the base, so
+    `--resume` alone continues the run as it was started (any flag given must still agree)."""
+    saved = out / "config.toml"
+    if not args.resume or args.preset is not None or args.config is not None:
+        return None
+    if not saved.is_file():
+        return None
+    return load_toml(saved, what="the run's config file")
+
+
+def _workers(n: int | None) -> int | None:
+    if n is not None and n < 1:
+        raise ConfigError(f"--workers must be at least 1, got {n}")
+    return n
+
+
+_ADDRESS = re.compile(r"((tcp|tls|ucx|ws|wss)://)?([A-Za-z0-9_.-]+|\[[0-9A-Fa-f:.]+\]):(\d{1,5})")
+
+
+def _address(args: argparse.Namespace) -> str | None:
+    a = args.address
+    if a is None:
+        return None
+    if args.backend != "dask":
+        raise ConfigError("--address is a Dask scheduler address; it needs --backend dask")
+    m = _ADDRESS.fullmatch(a)
+    if m is None or not 1 <= int(m.group(4)) <= 65535:
+        raise ConfigError(f"--address {a!r} is not a Dask scheduler address "
+                          f"(e.g. tcp://host:8786)")
+    return a
+
+
+def _cmd_learn(args: argparse.Namespace) -> None:
+    from elegant_mj.sim.run_files import check_run_dir, load_weights, read_trials
+    from elegant_mj.sim.runner import learn
+
+    if args.resume and args.weights:
+        raise ResumeError("--resume continues the run's own weights; it cannot start from "
+                          "--weights (drop one of them)")
+    out = check_out_dir(args.out)
+    cfg = _resolve(args, _resume_base(args, out), **{
+        "trial.scale": args.scale, "run.trials": args.trials, "run.seed": args.seed})
+    if args.mcap:
+        cfg.log.mcap = True
+    if cfg.log.mcap:
+        check_run_file(out, "log.mcap", "--mcap")
+    weights = load_weights(args.weights, cfg.controller.n_cells) if args.weights else None
+    check_run_dir(cfg, out, args.resume, weights)  # reads and checks; writes nothing
+    if not args.resume:
+        done = len(read_trials(out / "trials.jsonl")[0])
+        if done or (out / "checkpoint.npz").exists():
+            raise ResumeError(f"{out} already holds a run ({done} trials); continue it with "
+                              f"--resume, or choose another --out")
+    hook = None
+    if cfg.log.mcap:
+        from elegant_mj.logs.run_logger import run_logger
+
+        hook = run_logger(cfg, out / "log.mcap")
+    try:
+        summary = learn(cfg, out, weights=weights, resume=args.resume,
+                        progress=not args.quiet, logger=hook)
+    finally:
+        if hook is not None:
+            hook.close()
+    print(f"{summary.trials} trials, {summary.errors_total} errors, last error at trial "
+          f"{summary.last_error_trial}; results in {out}")
+
+
+def _cmd_experiment(args: argparse.Namespace) -> None:
+    from elegant_mj.experiments import registry
+
+    out = check_out_dir(args.out)
+    cfg = _resolve(args, _resume_base(args, out), **{"run.trials": args.trials})
+    if args.mcap:
+        cfg.log.mcap = True
+    registry.run_experiment(args.name, cfg, out, seeds=args.seeds,
+                            workers=_workers(args.workers), resume=args.resume, mcap=args.mcap,
+                            backend=args.backend, address=_address(args))
+
+
+def _cmd_reproduce(args: argparse.Namespace) -> None:
+    from elegant_mj.experiments.reproduce import reproduce
+
+    out = check_out_dir(args.out)
+    workers, address = _workers(args.workers), _address(args)
+    cfg = _resolve(args, _resume_base(args, out))
+    reproduce(cfg, out, full=args.full, workers=workers, backend=args.backend,
+              address=address, resume=args.resume)
+    if args.extended:
+        from elegant_mj.experiments.studies.run import extend_report
+
+        extend_report(cfg, out, full=args.full, workers=workers, backend=args.backend,
+                      address=address, resume=args.resume)
+
+
+def _cmd_study(args: argparse.Namespace) -> None:
+    from elegant_mj.experiments.studies.run import run_study
+
+    out = check_out_dir(args.out)
+    workers, address = _workers(args.workers), _address(args)
+    cfg = _resolve(args, _resume_base(args, out))
+    run_study(args.name, cfg, out, full=args.full, workers=workers, resume=args.resume,
+              backend=args.backend, address=address, progress=not args.quiet)
+
+
+def _cmd_model(args: argparse.Namespace) -> None:
+    from elegant_mj.sim.model import export_xml
+
+    path = check_out_file(args.path, "model export")
+    cfg = _resolve(args, **{"trial.scale": args.scale})
+    if path.is_file() or not path.exists():
+        path.parent.mkdir(parents=True, exist_ok=True)
+        # Export beside the target and rename it over, so that a failed write keeps the old.
+        tmp = path.with_name(path.name + ".tmp")
+        try:
+            export_xml(cfg, tmp)
+            os.replace(tmp, path)
+        finally:
+            tmp.unlink(missing_ok=True)
+    else:
+        export_xml(cfg, path)  # a device or pipe: written as it is
+    print(f"wrote {path}")
+
+
+def _cmd_bench(args: argparse.Namespace) -> None:
+    from elegant_mj.bench.main import main_bench
+
+    for flag, n in (("--repeats", args.repeats), ("--trials", args.trials),
+                    ("--soak-trials", args.soak_trials),
+                    ("--workers", 1 if args.workers is None else args.workers)):
+        if n < 1:
+            raise ConfigError(f"{flag} must be at least 1, got {n}")
+    if args.soak and args.soak_trials < 10:
+        raise ConfigError(f"--soak-trials must be at least 10, got {args.soak_trials}")
+    main_bench(_resolve(args), repeats=args.repeats, trials=args.trials,
+               reproduce=args.reproduce, soak_trials=args.soak_trials if args.soak else None,
+               workers=args.workers, scaling=args.scaling)
+
+
+def _cmd_rollout(args: argparse.Namespace) -> None:
+    from elegant_mj.cli.rollout import rollout_command
+
+    if args.out is not None:
+        check_out_dir(args.out)
+    if args.video is not None:
+        check_out_file(args.video, "--video")
+    if args.seed is not None and args.seed < 0:
+        raise ConfigError(f"--seed must be an integer >= 0, got {args.seed}")
+    # --seed, if given, sets run.seed; otherwise run.seed from --config/--set/the preset.
+    cfg = _resolve(args, **{"trial.scale": args.scale, "run.seed": args.seed})
+    args.seed = cfg.run.seed
+    rollout_command(cfg, args)
+
+
+def _cmd_compare(args: argparse.Namespace) -> None:
+    from elegant_mj.cli.compare import compare_command
+
+    compare_command(_resolve(args, **{"trial.scale": args.scale}), args)
+
+
+def _cmd_log(args: argparse.Namespace) -> None:
+    from elegant_mj.logs.info import print_info
+    from elegant_mj.logs.recover import recover
+
+    if args.log_command == "info":
+        print_info(args.file)
+    else:
+        recover(args.input, args.output)
+
+
+COMMANDS = {"learn": _cmd_learn, "experiment": _cmd_experiment, "reproduce": _cmd_reproduce,
+            "study": _cmd_study,
+            "model": _cmd_model, "bench": _cmd_bench, "rollout": _cmd_rollout, "log": _cmd_log,
+            "compare": _cmd_compare}

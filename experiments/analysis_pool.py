@@ -1,0 +1,64 @@
+"""The executors of the reproduction's analysis: two forked processes (or inline calls with
+`--workers 1`), and the thread that imports the analysis modules while the workers run."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import threading
+from typing import Any
+
+
+class Prefetch:
+    """Imports `lazy.ANALYSIS` on a thread while the workers run, instead of serially after
+    them. Started only once the pool's workers are forked (`run_units(on_started=...)`), so
+    that no worker inherits a module half-imported."""
+
+    def __init__(self) -> None:
+        self._thread: threading.Thread | None = None
+
+    def start(self) -> None:
+        self._thread = threading.Thread(target=self._run, name="prefetch", daemon=True)
+        self._thread.start()
+
+    @staticmethod
+    def _run() -> None:
+        from elegant_mj.experiments.lazy import ANALYSIS
+
+        for module in ANALYSIS:
+            with contextlib.suppress(Exception):  # the analysis imports it again, and reports
+                module.load()
+
+    def join(self) -> None:
+        if self._thread is not None:
+            self._thread.join()
+
+
+class _Inline:
+    """An executor that runs each call when submitted (`--workers 1`)."""
+
+    def __enter__(self) -> _Inline:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        return None
+
+    def submit(self, fn: Any, *args: Any) -> Any:
+        from concurrent.futures import Future
+
+        f: Future[Any] = Future()
+        f.set_result(fn(*args))
+        return f
+
+
+def analysis_pool(workers: int | None) -> Any:
+    """Two forked processes for the analyses and replays, or inline ones with `--workers 1`."""
+    if workers == 1 or (os.cpu_count() or 1) < 2:
+        return _Inline()
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    from elegant_mj.experiments.lifeline import die_with_parent
+
+    return ProcessPoolExecutor(max_workers=2, mp_context=multiprocessing.get_context("fork"),
+                               initializer=die_with_parent, initargs=(os.getpid(),))
