@@ -18,13 +18,13 @@ import numpy as np
 
 from elegant_mj.config import Config, apply_overrides, validate
 from elegant_mj.sim.calibration import calibrate, params_for
-from elegant_mj.sim.trial import TrialRunner
+from elegant_mj.sim.world import make_runner
 
 
 def clearance_window(cfg: Config, n: int = 101) -> dict[str, object]:
     params = params_for(cfg, calibrate(cfg))
     params.learn = False
-    runner = TrialRunner(cfg, params)
+    runner = make_runner(cfg, params)
     pairs = []
     for d0 in np.linspace(cfg.trial.d0_min, cfg.trial.d0_max, n):
         res = runner.run(float(d0))

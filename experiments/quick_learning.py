@@ -23,7 +23,8 @@ from elegant_mj.config import Config, save_toml
 from elegant_mj.sim import kernel as K
 from elegant_mj.sim.calibration import calibrate, params_for
 from elegant_mj.sim.model import OBSTACLE_HEIGHT_U, OBSTACLE_WIDTH_U
-from elegant_mj.sim.trial import TrialResult, TrialRunner
+from elegant_mj.sim.trial import TrialResult
+from elegant_mj.sim.world import make_runner, step_s
 
 
 def seed_specs(cfg: Config, out: Path, seeds: int, prefix: str = "seed") -> list[dict[str, Any]]:
@@ -43,8 +44,8 @@ def replay(cfg: Config, weights: np.ndarray, d0: float, log_every: int = 5,
     `after_cycles` the leg walks on past the trial's end."""
     params = params_for(cfg, calibrate(cfg))
     params.learn = False
-    runner = TrialRunner(cfg, params, weights=weights, log_every=log_every)
-    extra = round(after_cycles * cfg.controller.period / cfg.model.timestep)
+    runner = make_runner(cfg, params, weights=weights, log_every=log_every)
+    extra = round(after_cycles * cfg.controller.period / step_s(cfg))
     return runner.run(d0, extra_steps=extra)
 
 
@@ -54,7 +55,7 @@ def relaxation(cfg: Config, res: TrialResult) -> tuple[float, float]:
     assert f is not None and len(f)
     nominal = cfg.controller.tonic_bl
     rel = np.abs(f[:, K.F_BL] - nominal) / nominal
-    before = f[:, K.F_TIME] <= res.physics_steps * cfg.model.timestep + 1e-9
+    before = f[:, K.F_TIME] <= res.physics_steps * step_s(cfg) + 1e-9
     return float(rel[before].max()), float(rel[-1])
 
 

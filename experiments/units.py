@@ -102,8 +102,9 @@ def run_unit(spec: dict[str, Any]) -> dict[str, Any]:
 
     from elegant_mj.logs.run_logger import optional_logger
     from elegant_mj.sim.runner import learn
-    from elegant_mj.sim.trial import TrialRunner, d0_for_trial
+    from elegant_mj.sim.trial import d0_for_trial
     from elegant_mj.sim.warm_up import prepare_loop
+    from elegant_mj.sim.world import make_runner
 
     t_start = time.time()
     t0 = time.perf_counter()
@@ -138,7 +139,7 @@ def run_unit(spec: dict[str, Any]) -> dict[str, Any]:
         w = np.load(out / "weights.npy")
         params = params_for(cfg, cal)
         params.learn = False
-        runner = TrialRunner(cfg, params, weights=w, seed=cfg.run.seed + 1_000_003)
+        runner = make_runner(cfg, params, weights=w, seed=cfg.run.seed + 1_000_003)
         runner.stepper.trials_started = cfg.run.trials
         for i in range(n_post):
             res = runner.run(d0_for_trial(cfg, cfg.run.seed + 1_000_003, i))

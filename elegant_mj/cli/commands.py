@@ -15,6 +15,7 @@ from elegant_mj.errors import ConfigError, ResumeError
 
 def _resolve(args: argparse.Namespace, base: Config | None = None, **fields: object) -> Config:
     """Preset (or `base`), TOML file, `--set`, then the command's own flags; validated."""
+    fields = {"world.kind": getattr(args, "world", None), **fields}
     if base is not None:
         cfg = base
         apply_overrides(cfg, args.overrides)

@@ -27,6 +27,12 @@ def _config_args(p: argparse.ArgumentParser) -> None:
                    help="override one field, e.g. --set controller.epsilon=0.5 (repeatable)")
 
 
+def _world_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--world", choices=["physical", "kinematic"],
+                   help="physical: the MuJoCo leg (default); kinematic: the paper's own world, "
+                        "whose foot passes through the obstacle (world.kind)")
+
+
 def _backend_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--backend", choices=["process", "dask"], default="process",
                    help="process: a local process pool; dask: a Dask cluster "
@@ -65,6 +71,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="continue the run in DIR from its last finished trial")
     p.add_argument("--mcap", action="store_true", help="write an MCAP log (log.mcap)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    _world_arg(p)
     _config_args(p)
 
     p = sub.add_parser("experiment", help="one of the paper's experiments")
@@ -80,6 +87,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--resume", action="store_true",
                    help="keep the finished runs in DIR and do only the missing ones")
     p.add_argument("--mcap", action="store_true", help="write an MCAP log per run")
+    _world_arg(p)
     _config_args(p)
 
     p = sub.add_parser("reproduce", help="run the paper's experiments and write REPORT.md")
@@ -95,6 +103,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="keep the finished runs in DIR and do only the missing ones")
     p.add_argument("--extended", action="store_true",
                    help="also run the three studies beyond the paper (gating, course, noise)")
+    _world_arg(p)
     _config_args(p)
 
     p = sub.add_parser("study", help="a study beyond the paper: gating, course or noise")
@@ -108,6 +117,7 @@ def build_parser() -> argparse.ArgumentParser:
     _backend_args(p)
     p.add_argument("--resume", action="store_true", help="skip the runs already finished")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
+    _world_arg(p)
     _config_args(p)
 
     p = sub.add_parser("model", help="model utilities")

@@ -29,6 +29,7 @@ from elegant_mj.config.schema import (
     ModelConfig,
     RunConfig,
     TrialConfig,
+    WorldConfig,
 )
 from elegant_mj.config.validate import validate
 from elegant_mj.errors import ConfigError
@@ -44,6 +45,7 @@ __all__ = [
     "ModelConfig",
     "RunConfig",
     "TrialConfig",
+    "WorldConfig",
     "apply_overrides",
     "load_toml",
     "merge_dict",
@@ -86,5 +88,7 @@ def physics_key(cfg: Config) -> str:
             "pp_lift_height")},
         "version": 3,
     }
+    if cfg.world.kind != "physical":  # the physical world's keys stay as they were
+        relevant["world"] = to_dict(cfg)["world"]
     blob = json.dumps(relevant, sort_keys=True).encode()
     return hashlib.sha256(blob).hexdigest()[:16]

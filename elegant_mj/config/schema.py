@@ -35,6 +35,30 @@ class ModelConfig:
 
 
 @dataclass
+class WorldConfig:
+    """Which simulator runs the trials (MODEL.md §8; docs/KINEMATIC.md). The controller, the
+    trial protocol and every analysis are the same in both."""
+
+    kind: str = "physical"
+    """"physical": the MuJoCo leg on its treadmill (`model.*`); "kinematic": the paper's own
+    world, a kinematic leg whose foot passes through the obstacle."""
+    timestep: float = 0.01
+    """Kinematic world: the Euler step, s (the paper's Appendix: dt = 0.01). The controller
+    runs once per step. The physical world steps at model.timestep instead."""
+    ground_tolerance: float = 3e-3
+    """Kinematic world: the foot is down when its height is at most this, u. Flex decays
+    exponentially in stance, so touchdown never converges as the tolerance shrinks (each
+    decade delays it by 1-3 Euler steps); 3e-3 u lands the foot at the physical leg's
+    touchdown phase at the defaults (docs/KINEMATIC.md; tests/test_kinematic.py measures it)."""
+    pp_response: bool = False
+    """Kinematic world: a paw-placement reflex also lifts the paw (`controller.pp_*`), as the
+    physical leg's does. Off: the reflex is only the teaching signal, as in the paper."""
+    literal_readings: bool = True
+    """Kinematic world: run a literal constant of the paper that cannot run even there under
+    its declared reading (`elegant_mj.sim.literals`). False runs it as it is."""
+
+
+@dataclass
 class ControllerConfig:
     """CPG, range encoder, STM, BLN and learning (MODEL.md §3)."""
 
@@ -229,6 +253,7 @@ class CompareConfig:
 @dataclass
 class Config:
     model: ModelConfig = field(default_factory=ModelConfig)
+    world: WorldConfig = field(default_factory=WorldConfig)
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     trial: TrialConfig = field(default_factory=TrialConfig)
     course: CourseConfig = field(default_factory=CourseConfig)
@@ -250,6 +275,8 @@ _RANGES: dict[str, tuple[float, float, bool, bool]] = {
     "model.servo_kp": (0.0, 1e5, False, True),
     "model.servo_kv": (0.0, 1e4, True, True),
     "model.stance_preload": (0.0, 0.5, True, True),
+    "world.timestep": (1e-4, 0.05, True, True),
+    "world.ground_tolerance": (0.0, 1.0, False, True),
     "controller.period": (0.05, 100.0, True, True),
     "controller.softness": (0.0, 0.3, True, True),
     "controller.tonic_bl": (0.0, 0.9, False, True),
@@ -308,6 +335,7 @@ _RANGES: dict[str, tuple[float, float, bool, bool]] = {
     "compare.ppo_learning_rate": (0.0, 1.0, False, True),
 }
 _CHOICES: dict[str, tuple[str, ...]] = {
+    "world.kind": ("physical", "kinematic"),
     "controller.trace_source": ("stm", "synapse"),
     "controller.gate": ("stance", "phase", "continuous", "swing"),
     "controller.eligibility": ("trace", "none"),

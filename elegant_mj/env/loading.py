@@ -46,6 +46,9 @@ def resolve_config(obstacle_scale: float | None, seed: int | None,
             raise ConfigError(f"seed must be an integer >= 0, got {seed!r}")
         cfg.run.seed = int(seed)
     apply_reward(cfg, options.get("reward"))
+    if cfg.world.kind != "physical":
+        raise ConfigError(f"the dm_control and Gymnasium environments run the physical world "
+                          f"only, not world.kind = {cfg.world.kind!r}")
     return validate(cfg)
 
 

@@ -14,7 +14,8 @@ from elegant_mj.errors import ConfigError
 from elegant_mj.learners.bln import OnTrial
 from elegant_mj.learners.criterion import is_error
 from elegant_mj.sim.calibration import Calibration, params_for
-from elegant_mj.sim.trial import TrialRunner, d0_for_trial
+from elegant_mj.sim.trial import d0_for_trial
+from elegant_mj.sim.world import make_runner
 
 
 def run_cmaes(cfg: Config, cal: Calibration, seed: int, budget: int, on_trial: OnTrial) -> None:
@@ -28,7 +29,7 @@ def run_cmaes(cfg: Config, cal: Calibration, seed: int, budget: int, on_trial: O
     c = cfg.compare
     params = params_for(cfg, cal)
     params.learn = False
-    runner = TrialRunner(cfg, params, seed=seed)
+    runner = make_runner(cfg, params, seed=seed)
     n = cfg.controller.n_cells
     # cma's seed 0 means "from the clock": shift by one to stay deterministic for seed 0.
     es = cma.CMAEvolutionStrategy(np.zeros(n), c.cmaes_sigma0,

@@ -105,7 +105,8 @@ def catch_up(logger: Any, records: list[dict[str, Any]], calibration: Any,
     """Log again, by re-simulating, the trials of `records` (trials.jsonl) from the first one
     the old log lacks. Returns how many trials were rebuilt."""
     from elegant_mj.sim.calibration import params_for
-    from elegant_mj.sim.trial import TrialRunner, d0_for_trial
+    from elegant_mj.sim.trial import d0_for_trial
+    from elegant_mj.sim.world import make_runner
 
     prev = logger.previous()
     if prev is None:
@@ -118,7 +119,7 @@ def catch_up(logger: Any, records: list[dict[str, Any]], calibration: Any,
     w = initial_weights if first == 1 else (prev.weights_after(first - 1) if prev else None)
     if w is None and first > 1:
         first, w = 1, initial_weights  # no weights to start from: rebuild the whole log
-    runner = TrialRunner(cfg, params_for(cfg, calibration), weights=w, seed=cfg.run.seed,
+    runner = make_runner(cfg, params_for(cfg, calibration), weights=w, seed=cfg.run.seed,
                          log_every=logger.log_every)
     runner.stepper.trials_started = first - 1
     for k in range(first, len(records) + 1):

@@ -54,6 +54,7 @@ from elegant_mj.logs.messages import (
 from elegant_mj.logs.read import LogFileError
 from elegant_mj.logs.scene import LegGeometry, SceneStates, changes, scene_keys
 from elegant_mj.sim import kernel as K
+from elegant_mj.sim.world import step_s
 
 GAP_S = 1.0
 """Simulated seconds of silence between two trials on the log's timeline (at least)."""
@@ -63,8 +64,8 @@ TOPICS = ("/scene", "/tf", "/leg/state", "/controller", "/reflex", "/weights", "
 
 
 def log_every_for(cfg: Config) -> int:
-    """Physics steps per logged frame for `log.rate_hz` (at least 1)."""
-    return max(1, round(1.0 / (cfg.log.rate_hz * cfg.model.timestep)))
+    """World steps per logged frame for `log.rate_hz` (at least 1)."""
+    return max(1, round(1.0 / (cfg.log.rate_hz * step_s(cfg))))
 
 
 def _ns(seconds: float) -> int:
@@ -118,7 +119,7 @@ class McapRunLogger:
         else:
             self.geometry = geometry or LegGeometry.from_config(cfg)
         self._gap_ns = _ns(gap_s)
-        self._dt = cfg.model.timestep
+        self._dt = step_s(cfg)
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             self._prev = R.set_aside_previous(self.path) if resume else None
@@ -171,7 +172,7 @@ class McapRunLogger:
         cfg = self.cfg
         cal = meta.calibration_dict(self.calibration)
         run = {"source": source, "seed": str(seed), "scale": str(cfg.trial.scale),
-               "preset": cfg.preset,
+               "preset": cfg.preset, "world": cfg.world.kind,
                "timestep_s": str(self._dt), "log_every": str(self.log_every),
                "frame_rate_hz": f"{1.0 / (self.log_every * self._dt):g}",
                "gap_s": f"{self._gap_ns / 1e9:g}",

@@ -13,6 +13,7 @@ import json
 import os
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -20,8 +21,9 @@ from elegant_mj.config import Config, physics_key
 from elegant_mj.controllers import StepperParams
 from elegant_mj.errors import SimulationError
 from elegant_mj.sim import kernel as K
+from elegant_mj.sim.literals import world_config
 from elegant_mj.sim.params import stepper_params
-from elegant_mj.sim.trial import TrialRunner
+from elegant_mj.sim.world import is_kinematic, make_runner
 
 CALIBRATION_CYCLES = 12
 SETTLE_CYCLES = 3
@@ -60,12 +62,12 @@ def _free_params(cfg: Config, amp: float) -> StepperParams:
     return params
 
 
-def _free_runner(cfg: Config, amp: float, bl: float, cycles: int) -> TrialRunner:
+def _free_runner(cfg: Config, amp: float, bl: float, cycles: int) -> Any:
     c = dataclasses.replace(cfg, controller=dataclasses.replace(
         cfg.controller, tonic_bl=bl, bl_min=min(bl, cfg.controller.bl_min),
         bl_max=max(bl, cfg.controller.bl_max)))
     c = dataclasses.replace(c, trial=dataclasses.replace(cfg.trial, timeout_cycles=cycles))
-    runner = TrialRunner(c, _free_params(c, amp), obstacles=[], log_every=1)
+    runner = make_runner(c, _free_params(c, amp), obstacles=[], log_every=1)
     runner.context = "on the obstacle-free belt (calibration; check the model.* settings)"
     return runner
 
@@ -128,6 +130,7 @@ def measure_stride(cfg: Config, amp: float) -> tuple[float, float]:
 
 
 def calibrate(cfg: Config, use_cache: bool = True) -> Calibration:
+    cfg = world_config(cfg)  # the kinematic world calibrates the readings it runs
     key = physics_key(cfg)
     path = cache_dir() / f"calibration-{key}.json"
     if use_cache and path.exists():
@@ -167,5 +170,9 @@ def params_for(cfg: Config, cal: Calibration) -> StepperParams:
     gate gain that gives a "phase" or "swing" gate the stance gate's drive."""
     from elegant_mj.sim.gating import gate_gain
 
-    return stepper_params(cfg, cal.amp, cal.amp_reflex, cal.amp_pp, cal.stride_m,
+    cfg = world_config(cfg)
+    # The kinematic world's pp reflex is only the teaching signal unless world.pp_response:
+    # a zero pp amplitude never raises Lift (`controller_step`).
+    amp_pp = 0.0 if is_kinematic(cfg) and not cfg.world.pp_response else cal.amp_pp
+    return stepper_params(cfg, cal.amp, cal.amp_reflex, amp_pp, cal.stride_m,
                           cal.range_offset_m, gate_gain=gate_gain(cfg, cal.amp))

@@ -12,6 +12,7 @@ import dataclasses
 from elegant_mj.config import Config
 from elegant_mj.controllers import StepperParams
 from elegant_mj.controllers.layout import GATE_NAMES
+from elegant_mj.sim.world import step_s
 
 # StepperParams fields that are not a ControllerConfig field of the same name.
 NOT_FROM_CONTROLLER = ("dt", "stride_m", "amp", "amp_reflex", "amp_pp", "range_offset_m",
@@ -29,7 +30,7 @@ def stepper_params(cfg: Config, amp: float, amp_reflex: float, amp_pp: float, st
     shared = {f.name: getattr(c, f.name) for f in dataclasses.fields(StepperParams)
               if f.name not in NOT_FROM_CONTROLLER}
     return StepperParams(
-        dt=cfg.model.timestep, stride_m=stride_m, amp=amp, amp_reflex=amp_reflex, amp_pp=amp_pp,
+        dt=step_s(cfg), stride_m=stride_m, amp=amp, amp_reflex=amp_reflex, amp_pp=amp_pp,
         range_offset_m=range_offset_m, trace_synapse=c.trace_source == "synapse", learn=learn,
         gate=GATE_NAMES.index(c.gate), gate_gain=gate_gain,
         eligibility_none=c.eligibility == "none", **shared)

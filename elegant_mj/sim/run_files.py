@@ -258,6 +258,10 @@ def check_same_run(cfg: Config, out: Path, done: int | None, what: str = "run") 
                               f"cannot check that it continues the same run")
         return
     saved = load_toml(saved_path, what=f"the {what}'s config file")
+    if saved.world.kind != cfg.world.kind:
+        raise ResumeError(f"cannot resume {out}: it holds a {what} of the {saved.world.kind} "
+                          f"world, not the {cfg.world.kind} one (nothing was written; use "
+                          f"another --out)")
     diffs = differences(saved, cfg)
     rest = [d for d in diffs if d[0] != "run.trials"]
     if rest:

@@ -38,7 +38,8 @@ from elegant_mj.sim.run_files import (
     save_checkpoint,
     save_weights,
 )
-from elegant_mj.sim.trial import TrialResult, TrialRunner, d0_for_trial
+from elegant_mj.sim.trial import TrialResult, d0_for_trial
+from elegant_mj.sim.world import make_runner
 
 
 @dataclass
@@ -122,7 +123,7 @@ def learn(cfg: Config, out: str | Path | None = None, weights: np.ndarray | None
                 os.truncate(trials_path, state.keep_bytes)
         else:
             trials_path.touch()
-    runner = TrialRunner(cfg, params_for(cfg, cal), weights=weights, seed=cfg.run.seed,
+    runner = make_runner(cfg, params_for(cfg, cal), weights=weights, seed=cfg.run.seed,
                          log_every=log_every)
     start = len(records)
     if logger is not None and hasattr(logger, "catch_up"):

@@ -140,22 +140,31 @@ class TrialRunner:
             raise SimulationError(
                 f"physics diverged ({bad or 'non-finite state'}) at t = {self._ts[S.TS_T]:.3f} s "
                 f"{where}")
-        n_ff = min(n_ff, self._footfalls.shape[0])
-        n_rf = min(n_rf, S.MAX_REFLEXES)
-        reflexes = [{"kind": REFLEX_NAMES[int(r[0])], "t": round(float(r[1]), 6),
-                     "cycle": int(r[2])} for r in self._reflexes[:n_rf]]
-        if course is not None:
-            for r, row in zip(reflexes, self._reflexes[:n_rf], strict=True):
-                r["obstacle"] = int(row[3])
-        cyc = self._cycles[:n_cycles]
-        return TrialResult(
-            d0=d0,
-            outcome=S.OUTCOME_NAMES[code] if code else "running",
-            footfalls=[float(x) for x in self._footfalls[:n_ff]],
-            reflexes=reflexes,
-            bl=[float(x) for x in cyc[:, K.C_BL]],
-            dbl=[float(x) for x in cyc[:, K.C_DBL]],
-            physics_steps=int(end),
-            frames=self._frames[:n_frames].copy() if self.log_every > 0 else None,
-            course=course,
-        )
+        return collect_result(d0, code, self._footfalls, n_ff, self._reflexes, n_rf,
+                              self._cycles[:n_cycles], int(end),
+                              self._frames[:n_frames] if self.log_every > 0 else None, course)
+
+
+def collect_result(d0: float, code: int, footfalls: np.ndarray, n_ff: int,
+                   reflexes: np.ndarray, n_rf: int, cycles: np.ndarray, end: int,
+                   frames: np.ndarray | None, course: Course | None) -> TrialResult:
+    """A compiled trial's buffers as its `TrialResult` (either world's loop fills them alike:
+    reflex rows of kind, t, cycle, obstacle; cycle rows of `kernel.C_*`)."""
+    n_ff = min(n_ff, footfalls.shape[0])
+    n_rf = min(n_rf, reflexes.shape[0])
+    events = [{"kind": REFLEX_NAMES[int(r[0])], "t": round(float(r[1]), 6),
+               "cycle": int(r[2])} for r in reflexes[:n_rf]]
+    if course is not None:
+        for r, row in zip(events, reflexes[:n_rf], strict=True):
+            r["obstacle"] = int(row[3])
+    return TrialResult(
+        d0=d0,
+        outcome=S.OUTCOME_NAMES[code] if code else "running",
+        footfalls=[float(x) for x in footfalls[:n_ff]],
+        reflexes=events,
+        bl=[float(x) for x in cycles[:, K.C_BL]],
+        dbl=[float(x) for x in cycles[:, K.C_DBL]],
+        physics_steps=end,
+        frames=frames.copy() if frames is not None else None,
+        course=course,
+    )

@@ -60,6 +60,10 @@ def prepare_loop(cfg: Config) -> float:
     is cold, there is a second core, and this process runs no other thread (a fork copies only
     the calling thread, so locks held by others would stay locked in the child)."""
     global _READY, _BUSY
+    if cfg.world.kind == "kinematic":
+        from elegant_mj.sim.kinematic_runner import prepare_kinematic_loop
+
+        return prepare_kinematic_loop(cfg)
     if _READY or _BUSY or K.run_trial.signatures:  # ready, getting ready, or inherited
         _READY = _READY or bool(K.run_trial.signatures)
         return 0.0

@@ -54,7 +54,8 @@ def run_study_unit(spec: dict[str, Any]) -> dict[str, Any]:
     from elegant_mj.experiments.units import config_of, run_unit
 
     from elegant_mj.sim.calibration import calibrate, params_for
-    from elegant_mj.sim.trial import TrialRunner, d0_for_trial
+    from elegant_mj.sim.trial import d0_for_trial
+    from elegant_mj.sim.world import make_runner
 
     if "post_changes" not in spec:
         return run_unit(spec)
@@ -66,7 +67,7 @@ def run_study_unit(spec: dict[str, Any]) -> dict[str, Any]:
     params = params_for(cfg, calibrate(cfg))
     params.learn = False
     seed = cfg.run.seed + TEST_SEED_OFFSET
-    runner = TrialRunner(cfg, params, weights=w, seed=seed)
+    runner = make_runner(cfg, params, weights=w, seed=seed)
     lines = []
     for i in range(int(spec["post_trials"])):
         runner.stepper.trials_started = i

@@ -1,0 +1,172 @@
+"""Trials in the paper's own world (MODEL.md §8): `KinematicRunner`, the kinematic twin of
+`TrialRunner`, with the same constructor, `run(d0, ...) -> TrialResult`, stepper and buffers.
+
+Build one through `elegant_mj.sim.world.make_runner`, which picks the world from
+`cfg.world.kind`. `KinematicGround` stands where the physical runner's `LegPhysics` stands:
+the obstacles in the belt frame, the stride, the range offset (0: the foot itself reads the
+range) and the trial's timeout, so that calibration and courses use it unchanged.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from elegant_mj.config import Config
+from elegant_mj.controllers import ElegantStepper, StepperParams
+from elegant_mj.errors import SimulationError
+from elegant_mj.files import signals_held
+from elegant_mj.sim import course as C
+from elegant_mj.sim import kernel as K
+from elegant_mj.sim import kinematic as KW
+from elegant_mj.sim import sensing as S
+from elegant_mj.sim.course import Course
+from elegant_mj.sim.literals import world_config
+from elegant_mj.sim.model import Obstacle
+from elegant_mj.sim.trial import TrialResult, collect_result
+
+HIP_HEIGHT_U = 6.0
+"""A, the paper's distance from foot to hip (Appendix), u."""
+
+_READY = False
+
+
+def prepare_kinematic_loop(cfg: Config) -> float:
+    """Load or compile the kinematic loop once per process, signals held (see `warm_up`)."""
+    global _READY
+    if _READY or KW.run_kinematic_trial.signatures:
+        _READY = True
+        return 0.0
+    t = time.perf_counter()
+    _READY = True  # the one-step trial below builds a runner, which calls this again
+    from elegant_mj.sim.params import stepper_params
+
+    with signals_held():
+        runner = KinematicRunner(cfg, stepper_params(cfg, 1.0, 1.0, 1.0, 1.0, 0.0,
+                                                     learn=False))
+        runner.run(cfg.trial.d0_min, max_steps=1)
+    return time.perf_counter() - t
+
+
+class KinematicGround:
+    """The obstacles of the kinematic world, in the physical model's belt frame (m)."""
+
+    def __init__(self, cfg: Config, obstacles: list[Obstacle], stride_m: float) -> None:
+        self.cfg = cfg
+        self.range_offset_m = 0.0
+        """The range is read at the foot itself (the leg's rangefinder sits ahead of it)."""
+        self.timeout_s = cfg.trial.timeout_cycles * cfg.controller.period
+        self.set_obstacles(obstacles, [0.0] * len(obstacles), stride_m)
+
+    def set_obstacles(self, obstacles: list[Obstacle], near_s: list[float],
+                      stride_m: float) -> None:
+        """Obstacles with near faces `near_s` S past the first (which is where the physical
+        model puts its first box); a box's width is 0.2 scale u whatever the stride."""
+        u = self.cfg.model.unit_length
+        x0 = C.first_near_m(self.cfg)
+        self.obstacles = list(obstacles)
+        self.near_s = list(near_s)
+        self.stride_m = float(stride_m)
+        obs = np.zeros((len(obstacles), KW.N_O))
+        for j, (ob, a) in enumerate(zip(obstacles, near_s, strict=True)):
+            obs[j, KW.O_NEAR] = x0 + a * stride_m
+            obs[j, KW.O_FAR] = obs[j, KW.O_NEAR] + ob.width_u * u
+            obs[j, KW.O_HEIGHT] = ob.height_u * u
+        self.obs = obs
+        self.near_local_m = float(obs[0, KW.O_NEAR]) if len(obstacles) else x0
+
+    def set_stride(self, stride_m: float) -> None:
+        self.set_obstacles(self.obstacles, self.near_s, stride_m)
+
+    def place(self, course: Course) -> None:
+        """A course's obstacles and timeout (as `course.place` does for the leg)."""
+        self.set_obstacles(list(course.obstacles), list(course.near_s), self.stride_m)
+        self.timeout_s = C.timeout_s(self.cfg, course.length_s)
+
+    def start_belt_x(self, d0: float) -> float:
+        """Belt position that puts the first near face d0 S ahead of the foot, m."""
+        return d0 * self.stride_m - self.near_local_m if self.obstacles else 0.0
+
+
+def world_params(cfg: Config, stride_m: float, timeout_s: float) -> np.ndarray:
+    """The kinematic world's parameter vector (`kinematic.WP_*`)."""
+    u = cfg.model.unit_length
+    wp = np.zeros(KW.N_WP)
+    wp[KW.WP_DT] = cfg.world.timestep
+    wp[KW.WP_TAU_FLEX] = cfg.model.tau_flex
+    wp[KW.WP_HIP_M] = HIP_HEIGHT_U * u
+    wp[KW.WP_SPEED_M] = cfg.model.belt_speed * u
+    wp[KW.WP_GROUND_TOL_M] = cfg.world.ground_tolerance * u
+    wp[KW.WP_STRIDE_M] = stride_m
+    wp[KW.WP_PERIOD] = cfg.controller.period
+    wp[KW.WP_TIMEOUT_S] = timeout_s
+    return wp
+
+
+class KinematicRunner:
+    """The kinematic leg, its controller and the compiled loop, reused trial after trial."""
+
+    def __init__(self, cfg: Config, params: StepperParams, obstacles: list[Obstacle] | None = None,
+                 weights: np.ndarray | None = None, seed: int = 0, log_every: int = 0) -> None:
+        cfg = world_config(cfg)
+        if params.dt != cfg.world.timestep:
+            raise ValueError(f"the controller steps {params.dt} s but the kinematic world "
+                             f"{cfg.world.timestep} s (build params with params_for)")
+        prepare_kinematic_loop(cfg)
+        self.cfg = cfg
+        self.course_mode = cfg.course.enabled and obstacles is None
+        if self.course_mode:
+            timeout_cycles = math.ceil(C.max_timeout_s(cfg, params.stride_m)
+                                       / cfg.controller.period)
+            obstacles = []
+        else:
+            if obstacles is None:
+                obstacles = [Obstacle(cfg.trial.scale)]
+            timeout_cycles = cfg.trial.timeout_cycles
+        self.physics = KinematicGround(cfg, obstacles, params.stride_m)
+        self.max_steps = round(timeout_cycles * cfg.controller.period / cfg.world.timestep) + 2
+        self.stepper = ElegantStepper(params, weights=weights, seed=seed,
+                                      max_steps=self.max_steps)
+        self.log_every = int(log_every)
+        self.context: str | None = None
+        n_frames = self.max_steps // self.log_every + 2 if self.log_every > 0 else 1
+        self._frames = np.zeros((n_frames, K.N_FIELDS))
+        self._footfalls = np.zeros(max(S.MAX_FOOTFALLS, timeout_cycles + 16))
+        self._reflexes = np.zeros((S.MAX_REFLEXES, 4))
+        self._cycles = np.zeros((timeout_cycles + 8, K.N_CYCLE_FIELDS))
+        self.ws = np.zeros(KW.N_WS)
+
+    @property
+    def weights(self) -> np.ndarray:
+        return self.stepper.w
+
+    def run(self, d0: float, max_steps: int | None = None, extra_steps: int = 0,
+            course: Course | None = None) -> TrialResult:
+        """One trial from d0, as `TrialRunner.run`."""
+        g = self.physics
+        st = self.stepper
+        limit = self.max_steps
+        if self.course_mode:
+            if course is None:
+                course = C.draw_course(self.cfg, st.seed, st.trials_started, g.stride_m)
+            g.place(course)
+            limit = min(limit, round(g.timeout_s / self.cfg.world.timestep) + 2)
+        elif course is not None:
+            raise ValueError("this runner was built for fixed obstacles, not courses")
+        wp = world_params(self.cfg, g.stride_m, g.timeout_s)
+        KW.world_reset(self.ws, wp, g.obs, g.start_belt_x(d0))
+        st.reset()
+        _steps, n_cycles, n_frames, n_ff, n_rf, end = KW.run_kinematic_trial(
+            wp, self.ws, g.obs, st.p, st.s, st.stm, st.act_trace, st.w, st.noise,
+            self._footfalls, self._reflexes, self._cycles, self._frames, self.log_every,
+            limit if max_steps is None else max_steps, int(extra_steps))
+        code = int(self.ws[KW.WS_OUTCOME])
+        if code < 0 or not np.all(np.isfinite(st.w)):
+            where = self.context or f"of a trial starting {d0:.3f} S from the obstacle"
+            raise SimulationError(f"the kinematic world diverged (non-finite state) at "
+                                  f"t = {self.ws[KW.WS_T]:.3f} s {where}")
+        return collect_result(d0, code, self._footfalls, n_ff, self._reflexes, n_rf,
+                              self._cycles[:n_cycles], int(end),
+                              self._frames[:n_frames] if self.log_every > 0 else None, course)

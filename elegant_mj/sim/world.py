@@ -1,0 +1,43 @@
+"""Which world runs a configuration's trials (`world.kind`, MODEL.md §8): the physical MuJoCo
+leg or the paper's own kinematic one. Everything else (controller, trial protocol, calibration,
+experiments, analyses) is shared; callers build runners here and never name a world.
+
+    from elegant_mj.sim.world import make_runner
+    runner = make_runner(cfg, params_for(cfg, calibrate(cfg)), seed=cfg.run.seed)
+    result = runner.run(d0)   # a TrialResult, in either world
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from elegant_mj.config import Config
+
+WORLDS = ("physical", "kinematic")
+
+
+def is_kinematic(cfg: Config) -> bool:
+    return cfg.world.kind == "kinematic"
+
+
+def step_s(cfg: Config) -> float:
+    """The world's step, s: the controller runs once per step (MuJoCo's `model.timestep`, or
+    the kinematic world's Euler step `world.timestep`)."""
+    return cfg.world.timestep if is_kinematic(cfg) else cfg.model.timestep
+
+
+def make_runner(cfg: Config, params: Any, obstacles: list[Any] | None = None,
+                weights: np.ndarray | None = None, seed: int = 0, log_every: int = 0) -> Any:
+    """A trial runner of `cfg`'s world: `TrialRunner` (physical) or `KinematicRunner`, with
+    the same constructor arguments and the same `run(d0, ...) -> TrialResult`."""
+    if is_kinematic(cfg):
+        from elegant_mj.sim.kinematic_runner import KinematicRunner
+
+        return KinematicRunner(cfg, params, obstacles=obstacles, weights=weights, seed=seed,
+                               log_every=log_every)
+    from elegant_mj.sim.trial import TrialRunner
+
+    return TrialRunner(cfg, params, obstacles=obstacles, weights=weights, seed=seed,
+                       log_every=log_every)
