@@ -51,6 +51,58 @@ C_DBL = 1
 C_BELT_X = 2
 N_CYCLE_FIELDS = 3
 
+# Where a trial's loop ended (`loop_end`), shared by both worlds' loops.
+E_END = 0
+"""Step at which the outcome left "running" (-1 before)."""
+E_LIMIT = 1
+"""Steps to run: max_steps, then the end plus the steps walked on after it."""
+E_N_FOOTFALLS = 2
+E_N_REFLEX = 3
+E_OUTCOME = 4
+N_E = 5
+
+
+@njit
+def loop_end(max_steps: int) -> np.ndarray:
+    e = np.zeros(N_E)
+    e[E_END] = -1.0
+    e[E_LIMIT] = max_steps
+    return e
+
+
+@njit
+def note_end(e: np.ndarray, k: int, extra_steps: int, n_ff: float, n_rf: float,
+             outcome: float) -> None:
+    """After step k: when the outcome first leaves "running", keep the counts and outcome
+    of the end, and walk on `extra_steps` more (for figures of what follows)."""
+    if e[E_END] < 0 and outcome != S.OUTCOME_RUNNING:
+        e[E_END] = k
+        e[E_LIMIT] = k + extra_steps
+        e[E_N_FOOTFALLS] = n_ff
+        e[E_N_REFLEX] = n_rf
+        e[E_OUTCOME] = outcome
+
+
+@njit
+def close_end(e: np.ndarray, k: int, n_ff: float, n_rf: float, outcome: float) -> float:
+    """After the loop: the end is step k if the trial never ended (max_steps, or a non-finite
+    state); returns the trial's outcome (a divergence after the end still counts)."""
+    if e[E_END] < 0:
+        note_end(e, k, 0, n_ff, n_rf, outcome)
+        e[E_END] = k
+    return e[E_OUTCOME] if outcome >= 0.0 else outcome
+
+
+@njit
+def record_cycle(cycles: np.ndarray, n: int, s: np.ndarray, belt_x: float) -> int:
+    """Cycle n's row, if there is room: its burst length (bl while its burst is still on),
+    Delta bl at the burst's end and the belt position; returns n + 1."""
+    if n < cycles.shape[0]:
+        cycles[n, C_BL] = s[L.S_BURST_LEN] if s[L.S_BURST_LEN] >= 0 else s[L.S_BL]
+        cycles[n, C_DBL] = s[L.S_BURST_DBL]
+        cycles[n, C_BELT_X] = belt_x
+    return n + 1
+
 
 @njit
 def write_frame(f: np.ndarray, sd: np.ndarray, act: np.ndarray, qpos: np.ndarray,
@@ -109,22 +161,14 @@ def run_trial(step_fn: int, m_ptr: int, d_ptr: int, sd: np.ndarray, ctrl: np.nda
     n_frames = 0
     last_cycle = s[L.S_CYCLE]
     k = 0
-    limit = max_steps
-    end = -1
-    n_ff_end = 0
-    n_rf_end = 0
-    outcome_end = 0.0
-    while k < limit:
+    e = loop_end(max_steps)
+    while k < e[E_LIMIT]:
         down = ts[S.TS_DOWN]
         nz = noise[k] if k < noise.shape[0] else 0.0
         lift = controller_step(p, s, stm, trace_act, w, sd[idx[S.I_RANGE]], down, reflex, nz)
         if s[L.S_CYCLE] != last_cycle:
             last_cycle = s[L.S_CYCLE]
-            if n_cycles < cycles.shape[0]:
-                cycles[n_cycles, C_BL] = s[L.S_BURST_LEN] if s[L.S_BURST_LEN] >= 0 else s[L.S_BL]
-                cycles[n_cycles, C_DBL] = s[L.S_BURST_DBL]
-                cycles[n_cycles, C_BELT_X] = sd[idx[S.I_BELT_X]]
-            n_cycles += 1
+            n_cycles = record_cycle(cycles, n_cycles, s, sd[idx[S.I_BELT_X]])
         ctrl[muscle] = lift
         ctrl[belt] = S.belt_command(down, tp)
         call_model_data(step_fn, m_ptr, d_ptr)
@@ -137,26 +181,13 @@ def run_trial(step_fn: int, m_ptr: int, d_ptr: int, sd: np.ndarray, ctrl: np.nda
             write_frame(frames[n_frames], sd, act, qpos, idx, ts, knee_adr, lift)
             write_controller_fields(frames[n_frames], s)
             n_frames += 1
-        if end < 0 and ts[S.TS_OUTCOME] != S.OUTCOME_RUNNING:
-            end = k
-            limit = k + extra_steps
-            n_ff_end = int(ts[S.TS_N_FOOTFALLS])
-            n_rf_end = int(ts[S.TS_N_REFLEX])
-            outcome_end = ts[S.TS_OUTCOME]
-    if end < 0:  # stopped by max_steps, or by a non-finite state
-        end = k
-        n_ff_end = int(ts[S.TS_N_FOOTFALLS])
-        n_rf_end = int(ts[S.TS_N_REFLEX])
-        outcome_end = ts[S.TS_OUTCOME]
-    if ts[S.TS_OUTCOME] >= 0.0:  # a divergence after the end still counts
-        ts[S.TS_OUTCOME] = outcome_end
+        note_end(e, k, extra_steps, ts[S.TS_N_FOOTFALLS], ts[S.TS_N_REFLEX], ts[S.TS_OUTCOME])
+    ts[S.TS_OUTCOME] = close_end(e, k, ts[S.TS_N_FOOTFALLS], ts[S.TS_N_REFLEX],
+                                 ts[S.TS_OUTCOME])
     # The cycle in progress, if its burst has ended.
     if s[L.S_BURST_LEN] >= 0 and n_cycles < cycles.shape[0]:
-        cycles[n_cycles, C_BL] = s[L.S_BURST_LEN]
-        cycles[n_cycles, C_DBL] = s[L.S_BURST_DBL]
-        cycles[n_cycles, C_BELT_X] = sd[idx[S.I_BELT_X]]
-        n_cycles += 1
-    return k, n_cycles, n_frames, n_ff_end, n_rf_end, end
+        n_cycles = record_cycle(cycles, n_cycles, s, sd[idx[S.I_BELT_X]])
+    return k, n_cycles, n_frames, int(e[E_N_FOOTFALLS]), int(e[E_N_REFLEX]), int(e[E_END])
 
 
 @njit

@@ -145,14 +145,8 @@ def monitor(ws: np.ndarray, wp: np.ndarray, obs: np.ndarray, footfalls: np.ndarr
     reflex = REFLEX_NONE
     if j >= 0 and ws[WS_EPISODE] != j + 1:
         reflex = REFLEX_PP if ws[WS_DFLEX] > 0.0 else REFLEX_PE
-        n = int(ws[WS_N_REFLEX])
-        if n < reflexes.shape[0]:
-            reflexes[n, 0] = reflex
-            reflexes[n, 1] = t
-            reflexes[n, 2] = math.floor(t / wp[WP_PERIOD] + 1e-9)
-            if reflexes.shape[1] > 3:
-                reflexes[n, 3] = j
-        ws[WS_N_REFLEX] = n + 1
+        ws[WS_N_REFLEX] = S.record_reflex(reflexes, int(ws[WS_N_REFLEX]), reflex, t,
+                                          wp[WP_PERIOD], j)
     ws[WS_EPISODE] = j + 1
     ws[WS_REFLEX] = reflex
 
@@ -211,23 +205,14 @@ def run_kinematic_trial(wp: np.ndarray, ws: np.ndarray, obs: np.ndarray, p: np.n
     n_frames = 0
     last_cycle = s[L.S_CYCLE]
     k = 0
-    limit = max_steps
-    end = -1
-    n_ff_end = 0
-    n_rf_end = 0
-    outcome_end = 0.0
-    while k < limit:
+    e = K.loop_end(max_steps)
+    while k < e[K.E_LIMIT]:
         nz = noise[k] if k < noise.shape[0] else 0.0
         lift = controller_step(p, s, stm, trace_act, w, range_reading(ws[WS_BELT_X], obs),
                                ws[WS_DOWN], reflex, nz)
         if s[L.S_CYCLE] != last_cycle:
             last_cycle = s[L.S_CYCLE]
-            if n_cycles < cycles.shape[0]:
-                cycles[n_cycles, K.C_BL] = (s[L.S_BURST_LEN] if s[L.S_BURST_LEN] >= 0
-                                            else s[L.S_BL])
-                cycles[n_cycles, K.C_DBL] = s[L.S_BURST_DBL]
-                cycles[n_cycles, K.C_BELT_X] = ws[WS_BELT_X]
-            n_cycles += 1
+            n_cycles = K.record_cycle(cycles, n_cycles, s, ws[WS_BELT_X])
         world_step(ws, wp, lift)
         k += 1
         if not math.isfinite(ws[WS_FLEX]):
@@ -238,22 +223,8 @@ def run_kinematic_trial(wp: np.ndarray, ws: np.ndarray, obs: np.ndarray, p: np.n
             write_frame(frames[n_frames], ws, obs, lift)
             K.write_controller_fields(frames[n_frames], s)
             n_frames += 1
-        if end < 0 and ws[WS_OUTCOME] != S.OUTCOME_RUNNING:
-            end = k
-            limit = k + extra_steps
-            n_ff_end = int(ws[WS_N_FOOTFALLS])
-            n_rf_end = int(ws[WS_N_REFLEX])
-            outcome_end = ws[WS_OUTCOME]
-    if end < 0:
-        end = k
-        n_ff_end = int(ws[WS_N_FOOTFALLS])
-        n_rf_end = int(ws[WS_N_REFLEX])
-        outcome_end = ws[WS_OUTCOME]
-    if ws[WS_OUTCOME] >= 0.0:
-        ws[WS_OUTCOME] = outcome_end
+        K.note_end(e, k, extra_steps, ws[WS_N_FOOTFALLS], ws[WS_N_REFLEX], ws[WS_OUTCOME])
+    ws[WS_OUTCOME] = K.close_end(e, k, ws[WS_N_FOOTFALLS], ws[WS_N_REFLEX], ws[WS_OUTCOME])
     if s[L.S_BURST_LEN] >= 0 and n_cycles < cycles.shape[0]:
-        cycles[n_cycles, K.C_BL] = s[L.S_BURST_LEN]
-        cycles[n_cycles, K.C_DBL] = s[L.S_BURST_DBL]
-        cycles[n_cycles, K.C_BELT_X] = ws[WS_BELT_X]
-        n_cycles += 1
-    return k, n_cycles, n_frames, n_ff_end, n_rf_end, end
+        n_cycles = K.record_cycle(cycles, n_cycles, s, ws[WS_BELT_X])
+    return k, n_cycles, n_frames, int(e[K.E_N_FOOTFALLS]), int(e[K.E_N_REFLEX]), int(e[K.E_END])

@@ -15,17 +15,15 @@ import time
 import numpy as np
 
 from elegant_mj.config import Config
-from elegant_mj.controllers import ElegantStepper, StepperParams
+from elegant_mj.controllers import StepperParams
 from elegant_mj.errors import SimulationError
 from elegant_mj.files import signals_held
 from elegant_mj.sim import course as C
-from elegant_mj.sim import kernel as K
 from elegant_mj.sim import kinematic as KW
-from elegant_mj.sim import sensing as S
 from elegant_mj.sim.course import Course
 from elegant_mj.sim.literals import world_config
 from elegant_mj.sim.model import Obstacle
-from elegant_mj.sim.trial import TrialResult, collect_result
+from elegant_mj.sim.trial import RunnerCore, TrialResult
 
 HIP_HEIGHT_U = 6.0
 """A, the paper's distance from foot to hip (Appendix), u."""
@@ -105,7 +103,7 @@ def world_params(cfg: Config, stride_m: float, timeout_s: float) -> np.ndarray:
     return wp
 
 
-class KinematicRunner:
+class KinematicRunner(RunnerCore):
     """The kinematic leg, its controller and the compiled loop, reused trial after trial."""
 
     def __init__(self, cfg: Config, params: StepperParams, obstacles: list[Obstacle] | None = None,
@@ -115,7 +113,6 @@ class KinematicRunner:
             raise ValueError(f"the controller steps {params.dt} s but the kinematic world "
                              f"{cfg.world.timestep} s (build params with params_for)")
         prepare_kinematic_loop(cfg)
-        self.cfg = cfg
         self.course_mode = cfg.course.enabled and obstacles is None
         if self.course_mode:
             timeout_cycles = math.ceil(C.max_timeout_s(cfg, params.stride_m)
@@ -126,21 +123,8 @@ class KinematicRunner:
                 obstacles = [Obstacle(cfg.trial.scale)]
             timeout_cycles = cfg.trial.timeout_cycles
         self.physics = KinematicGround(cfg, obstacles, params.stride_m)
-        self.max_steps = round(timeout_cycles * cfg.controller.period / cfg.world.timestep) + 2
-        self.stepper = ElegantStepper(params, weights=weights, seed=seed,
-                                      max_steps=self.max_steps)
-        self.log_every = int(log_every)
-        self.context: str | None = None
-        n_frames = self.max_steps // self.log_every + 2 if self.log_every > 0 else 1
-        self._frames = np.zeros((n_frames, K.N_FIELDS))
-        self._footfalls = np.zeros(max(S.MAX_FOOTFALLS, timeout_cycles + 16))
-        self._reflexes = np.zeros((S.MAX_REFLEXES, 4))
-        self._cycles = np.zeros((timeout_cycles + 8, K.N_CYCLE_FIELDS))
+        self._hold(cfg, params, weights, seed, log_every, timeout_cycles, cfg.world.timestep)
         self.ws = np.zeros(KW.N_WS)
-
-    @property
-    def weights(self) -> np.ndarray:
-        return self.stepper.w
 
     def run(self, d0: float, max_steps: int | None = None, extra_steps: int = 0,
             course: Course | None = None) -> TrialResult:
@@ -164,9 +148,6 @@ class KinematicRunner:
             limit if max_steps is None else max_steps, int(extra_steps))
         code = int(self.ws[KW.WS_OUTCOME])
         if code < 0 or not np.all(np.isfinite(st.w)):
-            where = self.context or f"of a trial starting {d0:.3f} S from the obstacle"
             raise SimulationError(f"the kinematic world diverged (non-finite state) at "
-                                  f"t = {self.ws[KW.WS_T]:.3f} s {where}")
-        return collect_result(d0, code, self._footfalls, n_ff, self._reflexes, n_rf,
-                              self._cycles[:n_cycles], int(end),
-                              self._frames[:n_frames] if self.log_every > 0 else None, course)
+                                  f"t = {self.ws[KW.WS_T]:.3f} s {self._where(d0)}")
+        return self._result(d0, code, n_ff, n_rf, n_cycles, n_frames, end, course)

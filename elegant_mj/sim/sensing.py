@@ -109,6 +109,20 @@ def contact_obstacle(sd: np.ndarray, idx: np.ndarray) -> int:
 
 
 @njit
+def record_reflex(reflexes: np.ndarray, n: int, kind: int, t: float, period: float,
+                  obstacle: int) -> int:
+    """Reflex event n's row, if there is room: kind, time, cycle and (with a 4th column) the
+    obstacle touched; returns n + 1. Both worlds' monitors record events with it."""
+    if n < reflexes.shape[0]:
+        reflexes[n, 0] = kind
+        reflexes[n, 1] = t
+        reflexes[n, 2] = math.floor(t / period + 1e-9)
+        if reflexes.shape[1] > 3:  # which obstacle (a course has several)
+            reflexes[n, 3] = obstacle
+    return n + 1
+
+
+@njit
 def belt_command(down: float, tp: np.ndarray) -> float:
     """Belt velocity command, m/s: toward the leg while the foot is in the air, 0 in stance.
 
@@ -158,14 +172,9 @@ def monitor_step(sd: np.ndarray, act_dot: np.ndarray, idx: np.ndarray, tp: np.nd
         if ts[TS_IN_EPISODE] == 0.0:
             ts[TS_IN_EPISODE] = 1.0
             reflex = REFLEX_PP if act_dot[0] > 0.0 else REFLEX_PE
-            n = int(ts[TS_N_REFLEX])
-            if n < reflexes.shape[0]:
-                reflexes[n, 0] = reflex
-                reflexes[n, 1] = t
-                reflexes[n, 2] = math.floor(t / tp[TP_PERIOD] + 1e-9)
-                if reflexes.shape[1] > 3:  # which obstacle (a course has several)
-                    reflexes[n, 3] = contact_obstacle(sd, idx)
-            ts[TS_N_REFLEX] = n + 1
+            j = contact_obstacle(sd, idx) if reflexes.shape[1] > 3 else -1
+            ts[TS_N_REFLEX] = record_reflex(reflexes, int(ts[TS_N_REFLEX]), reflex, t,
+                                            tp[TP_PERIOD], j)
         ts[TS_LAST_SEEN] = t
         if ts[TS_CONTACT_SINCE] < 0.0:
             ts[TS_CONTACT_SINCE] = t

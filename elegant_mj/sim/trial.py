@@ -70,13 +70,63 @@ def d0_for_trial(cfg: Config, seed: int, trial_index: int) -> float:
     return float(rng.uniform(cfg.trial.d0_min, cfg.trial.d0_max))
 
 
-class TrialRunner:
+class RunnerCore:
+    """What a runner of either world holds: the controller, the buffers its compiled loop
+    fills, and how their counts become a `TrialResult`."""
+
+    def _hold(self, cfg: Config, params: StepperParams, weights: np.ndarray | None, seed: int,
+              log_every: int, timeout_cycles: int, step_s: float) -> None:
+        self.cfg = cfg
+        self.max_steps = round(timeout_cycles * cfg.controller.period / step_s) + 2
+        self.stepper = ElegantStepper(params, weights=weights, seed=seed,
+                                      max_steps=self.max_steps)
+        self.log_every = int(log_every)
+        self.context: str | None = None
+        """Where a divergence happened, for its error message (default: the trial's start)."""
+        n_frames = self.max_steps // self.log_every + 2 if self.log_every > 0 else 1
+        self._frames = np.zeros((n_frames, K.N_FIELDS))
+        self._footfalls = np.zeros(max(S.MAX_FOOTFALLS, timeout_cycles + 16))
+        self._reflexes = np.zeros((S.MAX_REFLEXES, 4))  # kind, t, cycle, obstacle
+        self._cycles = np.zeros((timeout_cycles + 8, K.N_CYCLE_FIELDS))
+
+    @property
+    def weights(self) -> np.ndarray:
+        return self.stepper.w
+
+    def _where(self, d0: float) -> str:
+        return self.context or f"of a trial starting {d0:.3f} S from the obstacle"
+
+    def _result(self, d0: float, code: int, n_ff: int, n_rf: int, n_cycles: int,
+                n_frames: int, end: int, course: Course | None) -> TrialResult:
+        """The loop's buffers as the trial's `TrialResult` (reflex rows of kind, t, cycle,
+        obstacle; cycle rows of `kernel.C_*`)."""
+        n_ff = min(n_ff, self._footfalls.shape[0])
+        n_rf = min(n_rf, self._reflexes.shape[0])
+        events = [{"kind": REFLEX_NAMES[int(r[0])], "t": round(float(r[1]), 6),
+                   "cycle": int(r[2])} for r in self._reflexes[:n_rf]]
+        if course is not None:
+            for r, row in zip(events, self._reflexes[:n_rf], strict=True):
+                r["obstacle"] = int(row[3])
+        cyc = self._cycles[:n_cycles]
+        return TrialResult(
+            d0=d0,
+            outcome=S.OUTCOME_NAMES[code] if code else "running",
+            footfalls=[float(x) for x in self._footfalls[:n_ff]],
+            reflexes=events,
+            bl=[float(x) for x in cyc[:, K.C_BL]],
+            dbl=[float(x) for x in cyc[:, K.C_DBL]],
+            physics_steps=int(end),
+            frames=self._frames[:n_frames].copy() if self.log_every > 0 else None,
+            course=course,
+        )
+
+
+class TrialRunner(RunnerCore):
     """The leg, its controller and the compiled loop, reused trial after trial."""
 
     def __init__(self, cfg: Config, params: StepperParams, obstacles: list[Obstacle] | None = None,
                  weights: np.ndarray | None = None, seed: int = 0, log_every: int = 0) -> None:
         prepare_loop(cfg)  # once per process: signals held, on two cores when the cache is cold
-        self.cfg = cfg
         self.course_mode = cfg.course.enabled and obstacles is None
         """Each trial runs a course drawn from (seed, trial) (`course.enabled`)."""
         if self.course_mode:
@@ -89,23 +139,8 @@ class TrialRunner:
         else:
             self.physics = LegPhysics.build(cfg, obstacles, stride_m=params.stride_m)
             timeout_cycles = cfg.trial.timeout_cycles
-        self.max_steps = round(timeout_cycles * cfg.controller.period
-                               / cfg.model.timestep) + 2
-        self.stepper = ElegantStepper(params, weights=weights, seed=seed,
-                                      max_steps=self.max_steps)
-        self.log_every = int(log_every)
-        self.context: str | None = None
-        """Where a divergence happened, for its error message (default: the trial's start)."""
-        n_frames = self.max_steps // self.log_every + 2 if self.log_every > 0 else 1
-        self._frames = np.zeros((n_frames, K.N_FIELDS))
-        self._footfalls = np.zeros(max(S.MAX_FOOTFALLS, timeout_cycles + 16))
-        self._reflexes = np.zeros((S.MAX_REFLEXES, 4))  # kind, t, cycle, obstacle
-        self._cycles = np.zeros((timeout_cycles + 8, K.N_CYCLE_FIELDS))
+        self._hold(cfg, params, weights, seed, log_every, timeout_cycles, cfg.model.timestep)
         self._ts = np.zeros(S.N_TS)
-
-    @property
-    def weights(self) -> np.ndarray:
-        return self.stepper.w
 
     def run(self, d0: float, max_steps: int | None = None, extra_steps: int = 0,
             course: Course | None = None) -> TrialResult:
@@ -136,35 +171,8 @@ class TrialRunner:
         bad = ph.diverged()
         code = int(self._ts[S.TS_OUTCOME])
         if bad is not None or code < 0:
-            where = self.context or f"of a trial starting {d0:.3f} S from the obstacle"
             raise SimulationError(
                 f"physics diverged ({bad or 'non-finite state'}) at t = {self._ts[S.TS_T]:.3f} s "
-                f"{where}")
-        return collect_result(d0, code, self._footfalls, n_ff, self._reflexes, n_rf,
-                              self._cycles[:n_cycles], int(end),
-                              self._frames[:n_frames] if self.log_every > 0 else None, course)
+                f"{self._where(d0)}")
+        return self._result(d0, code, n_ff, n_rf, n_cycles, n_frames, end, course)
 
-
-def collect_result(d0: float, code: int, footfalls: np.ndarray, n_ff: int,
-                   reflexes: np.ndarray, n_rf: int, cycles: np.ndarray, end: int,
-                   frames: np.ndarray | None, course: Course | None) -> TrialResult:
-    """A compiled trial's buffers as its `TrialResult` (either world's loop fills them alike:
-    reflex rows of kind, t, cycle, obstacle; cycle rows of `kernel.C_*`)."""
-    n_ff = min(n_ff, footfalls.shape[0])
-    n_rf = min(n_rf, reflexes.shape[0])
-    events = [{"kind": REFLEX_NAMES[int(r[0])], "t": round(float(r[1]), 6),
-               "cycle": int(r[2])} for r in reflexes[:n_rf]]
-    if course is not None:
-        for r, row in zip(events, reflexes[:n_rf], strict=True):
-            r["obstacle"] = int(row[3])
-    return TrialResult(
-        d0=d0,
-        outcome=S.OUTCOME_NAMES[code] if code else "running",
-        footfalls=[float(x) for x in footfalls[:n_ff]],
-        reflexes=events,
-        bl=[float(x) for x in cycles[:, K.C_BL]],
-        dbl=[float(x) for x in cycles[:, K.C_DBL]],
-        physics_steps=end,
-        frames=frames.copy() if frames is not None else None,
-        course=course,
-    )
