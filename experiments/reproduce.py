@@ -69,6 +69,7 @@ def reproduce(cfg: Config, out: Path, full: bool = False, workers: int | None = 
 
     from elegant_mj.sim.calibration import calibrate
     from elegant_mj.sim.warm_up import prepare_loop
+    from elegant_mj.sim.world import world_record
 
     t0 = time.perf_counter()
     sz = resolve_sizes(full, sizes)
@@ -140,7 +141,7 @@ def reproduce(cfg: Config, out: Path, full: bool = False, workers: int | None = 
             s3 = f3.result()
             steps.update(1)
         results: dict[str, Any] = {
-            "preset": "full" if full else "quick", "sizes": sz,
+            "preset": "full" if full else "quick", "sizes": sz, **world_record(cfg),
             "quick_learning": s1, "footstep_variance": s2, "weights_size": s3}
         claims = R.all_claims(results)
         results["claims"] = [c.to_dict() for c in claims]

@@ -6,6 +6,8 @@ from typing import TYPE_CHECKING, Any
 
 from elegant_mj.experiments.reproduce_sizes import DIRS
 
+from elegant_mj.sim.world import ON_WORLD
+
 if TYPE_CHECKING:
     from elegant_mj.experiments import report as R
 else:
@@ -28,7 +30,8 @@ def report_blocks(results: dict[str, Any], claims: list[R.Claim],
     lengths = results.get("training_length", [])
     b: list[R.Block] = [
         R.heading("elegant_mj reproduction report", 1),
-        R.para(f"Lewis & Simó (1999), *Elegant Stepping*, reproduced on a physical MuJoCo leg. "
+        R.para(f"Lewis & Simó (1999), *Elegant Stepping*, reproduced "
+               f"{ON_WORLD[results.get('world', 'physical')]}. "
                f"Preset: **{results['preset']}**. Every number and verdict below is computed "
                f"from the runs in this directory (`results.json`)."),
         R.heading("Claims table"),

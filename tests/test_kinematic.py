@@ -318,3 +318,13 @@ def test_outcomes_and_no_stall_in_the_kinematic_world():
     assert outcomes <= {"cleared", "timeout"}  # the foot passes through: never "failed"
     assert S.OUTCOME_NAMES[S.OUTCOME_CLEARED] in outcomes
     assert L.REFLEX_NAMES[REFLEX_PP] == "pp"
+
+
+def test_bench_times_both_worlds_on_the_same_trials():
+    from elegant_mj.bench.kinematic_bench import KINEMATIC_TRIALS_PER_PHYSICAL, world_rates
+
+    r = world_rates(Config(), trials=1, repeats=1)
+    assert r["trials_timed"] == {"physical": 1, "kinematic": KINEMATIC_TRIALS_PER_PHYSICAL}
+    assert r["physical_trials_per_s"] > 0 and r["kinematic_trials_per_s"] > 0
+    assert r["kinematic_to_physical_trials_ratio"] == pytest.approx(
+        r["kinematic_trials_per_s"] / r["physical_trials_per_s"], rel=0.02)

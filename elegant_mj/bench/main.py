@@ -9,7 +9,9 @@
 - env: the dm_control environment driven by `ElegantStepper`;
 - gym / gym_async2: the Gymnasium environment at its default control timestep (0.01 s), alone
   and in an `AsyncVectorEnv` of 2 (bench/env_path.py);
-- logging: closed loop with MCAP logging at the default rate, if available.
+- logging: closed loop with MCAP logging at the default rate, if available;
+- worlds: learning trials per second in the kinematic world against the physical one
+  (bench/kinematic_bench.py; `bench --kinematic` also times its reproductions).
 Repeats are interleaved and the median of each is reported, so that load from other processes
 affects all of them alike.
 """
@@ -114,6 +116,9 @@ def run_bench(cfg: Config | None = None, repeats: int = 5, trials: int = 10) -> 
             extra.setdefault(name, []).append(fn())
     for fn in extras.values():
         getattr(fn, "close", lambda: None)()  # worker processes of the vector env
+    from elegant_mj.bench.kinematic_bench import world_rates
+
+    worlds = world_rates(cfg, trials, repeats)
     b = statistics.median(bare)
     c = statistics.median(closed)
 
@@ -137,6 +142,8 @@ def run_bench(cfg: Config | None = None, repeats: int = 5, trials: int = 10) -> 
         "repeats": repeats,
         "bare_spread": [round(min(bare)), round(max(bare))],
         "closed_spread": [round(min(closed)), round(max(closed))],
+        # The paper's own world against this one (bench/kinematic_bench.py).
+        **worlds,
     }
     for name, vals in extra.items():
         v = statistics.median(vals)
@@ -168,8 +175,12 @@ def _extra_paths(cfg: Config, cal: Any, trials: int) -> dict[str, Any]:
 
 def main_bench(cfg: Config, repeats: int, trials: int, reproduce: bool = False,
                soak_trials: int | None = None, workers: int | None = None,
-               scaling: bool = False) -> None:
-    if scaling:
+               scaling: bool = False, kinematic: bool = False) -> None:
+    if kinematic:
+        from elegant_mj.bench.kinematic_bench import bench_kinematic
+
+        res = bench_kinematic(cfg, workers=workers, trials=trials)
+    elif scaling:
         from elegant_mj.bench.scaling import bench_scaling
 
         res = bench_scaling()

@@ -81,13 +81,14 @@ def breakdown(timing: dict[str, Any], wall_s: float, workers: int,
     }
 
 
-def run_reproduction(out: Path, cache: Path, workers: int,
-                     preset: str = "--quick") -> tuple[float, dict[str, Any]]:
-    """`reproduce PRESET` in a fresh process with its caches in `cache`: (wall s, timing)."""
+def run_reproduction(out: Path, cache: Path, workers: int, preset: str = "--quick",
+                     world: str = "physical") -> tuple[float, dict[str, Any]]:
+    """`reproduce PRESET --world WORLD` in a fresh process with its caches in `cache`:
+    (wall s, timing)."""
     env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
     env["ELEGANT_MJ_CACHE"] = str(cache)
     cmd = [sys.executable, "-m", "elegant_mj.cli", "reproduce", preset, "--out", str(out),
-           "--workers", str(workers)]
+           "--workers", str(workers), "--world", world]
     t = time.perf_counter()
     r = subprocess.run(cmd, env=env, capture_output=True, text=True)
     wall = time.perf_counter() - t

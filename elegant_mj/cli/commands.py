@@ -164,7 +164,7 @@ def _cmd_bench(args: argparse.Namespace) -> None:
         raise ConfigError(f"--soak-trials must be at least 10, got {args.soak_trials}")
     main_bench(_resolve(args), repeats=args.repeats, trials=args.trials,
                reproduce=args.reproduce, soak_trials=args.soak_trials if args.soak else None,
-               workers=args.workers, scaling=args.scaling)
+               workers=args.workers, scaling=args.scaling, kinematic=args.kinematic)
 
 
 def _cmd_rollout(args: argparse.Namespace) -> None:

@@ -138,6 +138,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="resident memory over a long learning run (--soak-trials)")
     g.add_argument("--scaling", action="store_true",
                    help="time `reproduce --full` with 1 and 2 workers and project it for N")
+    g.add_argument("--kinematic", action="store_true",
+                   help="the kinematic world: trials per second against the physical one, and "
+                        "`reproduce --quick/--full --world kinematic` against 5 s and 60 s")
     p.add_argument("--soak-trials", type=_int, default=10_000, metavar="N",
                    help="trials of the --soak run (default 10000; memory is compared after 1000)")
     p.add_argument("--workers", type=_int,

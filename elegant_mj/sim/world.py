@@ -16,10 +16,24 @@ import numpy as np
 from elegant_mj.config import Config
 
 WORLDS = ("physical", "kinematic")
+ON_WORLD = {"physical": "on a physical MuJoCo leg",
+            "kinematic": "in the paper's own kinematic world, whose foot passes through the "
+                         "obstacle (docs/KINEMATIC.md)"}
+"""How a report says where its runs ran."""
 
 
 def is_kinematic(cfg: Config) -> bool:
     return cfg.world.kind == "kinematic"
+
+
+def world_record(cfg: Config) -> dict[str, Any]:
+    """What a results file says of the world: nothing for the physical one (its results stay
+    byte for byte as they were), the kind and the literal readings applied for the other."""
+    if not is_kinematic(cfg):
+        return {}
+    from elegant_mj.sim.literals import describe
+
+    return {"world": cfg.world.kind, "literal_readings": describe(cfg)}
 
 
 def step_s(cfg: Config) -> float:

@@ -84,9 +84,10 @@ def analyse(cfg: Config, out: Path, sz: dict[str, Any]) -> dict[str, Any]:
     cal = calibrate(cfg)
     gains = {c: params_for(U.config_with(cfg, ch), cal).gate_gain for c, ch in CONDITIONS.items()}
     from elegant_mj.sim.gating import stance_fraction
+    from elegant_mj.sim.world import world_record
 
     results = {"study": "gating", "sizes": sz, "per_scale": per, "gate_gain": gains,
-               "stance_fraction": stance_fraction(cfg, cal.amp)}
+               "stance_fraction": stance_fraction(cfg, cal.amp), **world_record(cfg)}
     results["verdict"] = verdict(per)
     _fig_curves(per, sz, out / "gating_learning_curves.png")
     _fig_errors(per, sz, out / "gating_errors_per_seed.png")
@@ -169,7 +170,9 @@ def blocks(res: dict[str, Any], prefix: str = "", level: int = 2) -> list[R.Bloc
     ratios = ", ".join(f"scale {r['scale']} {r['gate']}: "
                        f"{r['errors_ratio_continuous_to_gated']:.2f}x" for r in strongest)
     b.append(R.para(
-        f"**The temporal-gating hypothesis {words[v['verdict']]} on the physical leg**: an "
+        f"**The temporal-gating hypothesis {words[v['verdict']]} "
+        f"{'in the kinematic world' if res.get('world') == 'kinematic' else 'on the physical leg'}"
+        f"**: an "
         f"ungated (continuous) STM made more errors than a gated one, with a paired 95 % CI "
         f"over seeds above zero, in {v['supporting']} of {v['comparisons']} comparisons "
         f"(stance and Phase-pulse gates x scales); in {v['contradicting']} the gated STM was "
