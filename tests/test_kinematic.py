@@ -328,3 +328,20 @@ def test_bench_times_both_worlds_on_the_same_trials():
     assert r["physical_trials_per_s"] > 0 and r["kinematic_trials_per_s"] > 0
     assert r["kinematic_to_physical_trials_ratio"] == pytest.approx(
         r["kinematic_trials_per_s"] / r["physical_trials_per_s"], rel=0.02)
+
+
+def test_mcap_log_of_the_kinematic_world_has_the_same_topics(tmp_path):
+    from elegant_mj.cli.main import main
+    from elegant_mj.logs.info import info
+    from elegant_mj.logs.run_logger import TOPICS
+
+    out = tmp_path / "run"
+    assert main(["learn", "--world", "kinematic", "--trials", "3", "--out", str(out), "--quiet",
+                 "--mcap"]) == 0
+    li = info(out / "log.mcap")
+    topics = {t["topic"] for t in li.topics}
+    assert li.complete and set(TOPICS) - {"/reflex"} <= topics <= set(TOPICS)  # /reflex: events
+    run = li.metadata["run"]
+    assert run["world"] == "kinematic" and run["timestep_s"] == "0.01"
+    assert run["frame_rate_hz"] == "50" and run["log_every"] == "2"
+    assert len(li.trials) == 3
