@@ -82,4 +82,50 @@ def _numba_cache_dir(path: Path) -> Iterator[None]:
 
 def njit(func: Callable[..., Any]) -> Callable[..., Any]:
     with _numba_cache_dir(cache_dir()):
-        return _njit(cache=True, nogil=True)(func)
+        dispatcher = _njit(cache=True, nogil=True)(func)
+    _recompile_when_unreadable(dispatcher)
+    return dispatcher
+
+
+def _recompile_when_unreadable(dispatcher: Any) -> None:
+    """A cache file that numba cannot read (truncated by a full disk or a kill, foreign bytes)
+    is compiled again, with one warning line, instead of failing the command: numba itself
+    only forgives a missing file. The unreadable index is removed first (it lies in this
+    project's own cache directory), or numba's save, which reads it again, would fail too.
+    `_cache` is numba's FunctionCache of a `cache=True` dispatcher (numba 0.60-0.68)."""
+    cache = getattr(dispatcher, "_cache", None)
+    load = getattr(cache, "load_overload", None)
+    if load is None:
+        return
+
+    def load_or_none(sig: Any, target_context: Any) -> Any:
+        try:
+            return load(sig, target_context)
+        except Exception as exc:
+            from elegant_mj.errors import warn_once
+            from elegant_mj.files import remove
+
+            index = Path(cache._cache_file._index_path)
+            with contextlib.suppress(OSError):
+                remove(index)
+            warn_once("numba-cache", f"numba's cache of {dispatcher.py_func.__name__} in "
+                                     f"{index.parent} was unreadable ({type(exc).__name__}); "
+                                     f"compiling it again")
+            return None
+
+    save = cache.save_overload
+
+    def save_or_skip(sig: Any, data: Any) -> None:
+        # A cache that cannot be written (full disk, file-size limit) only costs a compile
+        # next time; numba forgives nothing but EACCES here.
+        try:
+            save(sig, data)
+        except OSError as exc:
+            from elegant_mj.errors import warn_once
+
+            warn_once("numba-cache-write", f"numba's cache could not be written "
+                                           f"({exc.strerror or exc}); compiled code is kept "
+                                           f"in memory only")
+
+    cache.load_overload = load_or_none
+    cache.save_overload = save_or_skip

@@ -1,5 +1,5 @@
 """`python -m elegant_mj` is the `elegant-mj` command."""
 
-from elegant_mj.cli.main import main
+from elegant_mj.entry import main
 
-raise SystemExit(main())
+main()

@@ -29,3 +29,26 @@ class ResumeError(ElegantError):
 
 class OutputPathError(ElegantError):
     """An output path cannot be written (a file where a directory is needed, read-only, ...)."""
+
+
+class ArgumentError(ConfigError, ValueError, TypeError):
+    """A keyword argument of the Python API (the environments) has a bad name, type or value;
+    a ValueError and a TypeError as Python users expect, whose message names the argument."""
+
+
+_WARNED: set[str] = set()
+
+
+def warn_once(kind: str, message: str) -> None:
+    """One line on stderr, `elegant-mj: warning: ...`, the first time `kind` happens in this
+    process (a corrupt cache entry, say, that is then recomputed)."""
+    import sys
+
+    if kind in _WARNED:
+        return
+    _WARNED.add(kind)
+    try:
+        sys.stderr.write(f"elegant-mj: warning: {message}\n")
+        sys.stderr.flush()
+    except (OSError, ValueError):
+        pass

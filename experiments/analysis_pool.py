@@ -56,9 +56,10 @@ def analysis_pool(workers: int | None) -> Any:
     if workers == 1 or (os.cpu_count() or 1) < 2:
         return _Inline()
     import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor
 
     from elegant_mj.experiments.lifeline import die_with_parent
+    from elegant_mj.experiments.pool import StoppablePool
 
-    return ProcessPoolExecutor(max_workers=2, mp_context=multiprocessing.get_context("fork"),
-                               initializer=die_with_parent, initargs=(os.getpid(),))
+    # Stoppable: a signal stops the analyses at once instead of waiting for them.
+    return StoppablePool(max_workers=2, mp_context=multiprocessing.get_context("fork"),
+                         initializer=die_with_parent, initargs=(os.getpid(),))

@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from elegant_mj.config import Config, apply_overrides, validate
+from elegant_mj.files import write_text_atomic
 from elegant_mj.sim.runner import learn
 
 
@@ -66,7 +67,7 @@ def main(argv: list[str] | None = None) -> None:
                      "errors_per_seed": errs})
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "sweep.json").write_text(json.dumps(rows, indent=2))
+    write_text_atomic(out / "sweep.json", json.dumps(rows, indent=2))
     lines = [f"Sweep: seeds {seeds.start}..{seeds.stop - 1}, {args.trials} trials each, "
              "scale from config.", "",
              "| setting | median last-error trial | total errors | last-error trials |",
@@ -74,7 +75,7 @@ def main(argv: list[str] | None = None) -> None:
     for r in rows:
         lines.append(f"| {' '.join(r['point']) or 'defaults'} | {r['median_last_error']:.1f} | "
                      f"{r['errors_total']} | {r['last_errors']} |")
-    (out / "sweep.md").write_text("\n".join(lines) + "\n")
+    write_text_atomic(out / "sweep.md", "\n".join(lines) + "\n")
     print("\n".join(lines))
 
 

@@ -18,7 +18,6 @@ import contextlib
 import hashlib
 import logging
 import os
-import shutil
 import tempfile
 import uuid
 from collections.abc import Iterator
@@ -28,6 +27,7 @@ from typing import Any
 from elegant_mj.experiments.units import UnitFn, is_finished, run_unit
 
 from elegant_mj.errors import ConfigError, SimulationError
+from elegant_mj.files import remove_tree, write_bytes_atomic
 
 RETRIES = 2
 """Extra attempts of a unit whose task raised. A unit whose worker *died* is rescheduled by
@@ -99,7 +99,7 @@ def run_shipped(spec: dict[str, Any], fn: UnitFn, token: str) -> dict[str, Any]:
     result = fn({**spec, "dir": str(scratch)})
     files = {p.relative_to(scratch).as_posix(): p.read_bytes()
              for p in sorted(scratch.rglob("*")) if p.is_file()}
-    shutil.rmtree(scratch, ignore_errors=True)
+    remove_tree(scratch)
     return {"result": result, "files": files}
 
 
@@ -110,9 +110,7 @@ def write_back(spec: dict[str, Any], files: dict[str, bytes]) -> None:
     for name in sorted(files, key=lambda n: n == "unit.json"):
         path = d / name
         path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(path.name + ".shipped")
-        tmp.write_bytes(files[name])
-        os.replace(tmp, path)
+        write_bytes_atomic(path, files[name])
 
 
 def _absolute(spec: dict[str, Any]) -> dict[str, Any]:

@@ -26,6 +26,7 @@ from elegant_mj.experiments.lazy import plt
 from elegant_mj.experiments.units import unit_spec
 
 from elegant_mj.config import Config, save_toml
+from elegant_mj.files import save_figure, write_text_atomic
 from elegant_mj.sim.calibration import calibrate
 from elegant_mj.sim.model import OBSTACLE_HEIGHT_U
 
@@ -205,7 +206,7 @@ def analyse(cfg: Config, out: Path, p: dict[str, Any]) -> dict[str, Any]:
     }
     fig6_surface(summary, out / summary["figures"][0])
     fig6_lines(summary, out / summary["figures"][1])
-    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    write_text_atomic(out / "summary.json", json.dumps(summary, indent=2) + "\n")
     return summary
 
 
@@ -243,7 +244,7 @@ def fig6_surface(s: dict[str, Any], path: Path) -> None:
     ax.set_title(f"Fig. 6: footfall SD, mean of {s['seeds']} seeds (bars: min-max);\n"
                  f"red plane: unadapted gait ({b if b is None else round(b, 3)} S)", fontsize=9)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    save_figure(fig, path, dpi=120)
     plt.close(fig)
 
 
@@ -271,7 +272,7 @@ def fig6_lines(s: dict[str, Any], path: Path) -> None:
                  f"{s['post_trials']} frozen trials each", fontsize=9)
     ax.legend(fontsize=7, ncol=2)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    save_figure(fig, path, dpi=120)
     plt.close(fig)
 
 

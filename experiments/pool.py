@@ -7,6 +7,7 @@ them (`lifeline`).
 
 from __future__ import annotations
 
+import contextlib
 import os
 from collections.abc import Callable
 from concurrent.futures import Future, ProcessPoolExecutor, as_completed
@@ -19,6 +20,28 @@ from elegant_mj.experiments.units import UnitFn, run_unit
 from elegant_mj.errors import SimulationError
 
 
+class StoppablePool(ProcessPoolExecutor):
+    """A process pool whose workers are stopped at once when its block ends on an error or a
+    signal. The default shutdown lets running units finish (146 s after a SIGTERM to
+    `reproduce` in one test). A stopped worker exits at its next Python bytecode, never
+    inside a held write (`files.signals_held`), so every finished trial is on disk and
+    `--resume` continues from the last checkpoint."""
+
+    def stop(self) -> None:
+        # The executor keeps its worker processes here; there is no public call for this
+        # before Python 3.14's terminate_workers().
+        for proc in list((getattr(self, "_processes", None) or {}).values()):
+            with contextlib.suppress(Exception):
+                proc.terminate()
+
+    def __exit__(self, exc_type: Any, exc: Any, tb: Any) -> bool | None:
+        if exc_type is not None:
+            self.stop()
+            self.shutdown(wait=True, cancel_futures=True)
+            return None
+        return super().__exit__(exc_type, exc, tb)
+
+
 def run_on_processes(todo: list[dict[str, Any]], workers: int | None, desc: str = "runs",
                      progress: bool = True, fn: UnitFn = run_unit,
                      on_started: Callable[[], None] | None = None) -> list[dict[str, Any]]:
@@ -29,8 +52,8 @@ def run_on_processes(todo: list[dict[str, Any]], workers: int | None, desc: str 
 
     bar = tqdm(total=len(todo), desc=desc, unit="run", disable=not progress, dynamic_ncols=True)
     done: list[dict[str, Any]] = []
-    ex = ProcessPoolExecutor(max_workers=workers, initializer=die_with_parent,
-                             initargs=(os.getpid(),))
+    ex = StoppablePool(max_workers=workers, initializer=die_with_parent,
+                       initargs=(os.getpid(),))
     try:
         futures: dict[Future[dict[str, Any]], dict[str, Any]] = {
             ex.submit(fn, s): s for s in todo}
@@ -48,8 +71,9 @@ def run_on_processes(todo: list[dict[str, Any]], workers: int | None, desc: str 
                     f"finished runs are saved, continue with --resume") from None
             bar.update(1)
     except BaseException:
-        # On an error or an interrupt, drop the queued units at once (the default shutdown
-        # would run them all first); running ones finish and are saved for --resume.
+        # On an error or an interrupt, drop the queued units and stop the running ones at
+        # once; what they finished is saved for --resume.
+        ex.stop()
         ex.shutdown(wait=True, cancel_futures=True)
         raise
     finally:

@@ -20,6 +20,7 @@ from elegant_mj.experiments.lazy import plt
 from elegant_mj.experiments.units import unit_spec
 
 from elegant_mj.config import Config, save_toml
+from elegant_mj.files import save_figure, write_text_atomic
 from elegant_mj.sim import kernel as K
 from elegant_mj.sim.calibration import calibrate, params_for
 from elegant_mj.sim.model import OBSTACLE_HEIGHT_U, OBSTACLE_WIDTH_U
@@ -84,7 +85,7 @@ def fig3(cfg: Config, w: np.ndarray, d0: float, path: Path) -> dict[str, Any]:
     ax.set_title(f"Fig. 3: foot trajectory, d0 = {d0:.2f} S, scale {cfg.trial.scale}")
     ax.legend(loc="upper right", fontsize=8)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    save_figure(fig, path, dpi=120)
     plt.close(fig)
     return {"d0": d0, "before_reflexes": len(before.reflexes),
             "after_reflexes": len(after.reflexes), "before_outcome": before.outcome,
@@ -114,7 +115,7 @@ def fig4(cfg: Config, w: np.ndarray, d0s: list[float], path: Path) -> dict[str, 
     ax.set_title("Fig. 4: burst-length modulation against distance (trained weights)")
     ax.legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    save_figure(fig, path, dpi=120)
     plt.close(fig)
     return {"peak_relative_modulation": peak, "modulation_after": after}
 
@@ -158,7 +159,7 @@ def fig5(err: np.ndarray, path: Path, title: str = "Fig. 5") -> None:
     h2, l2 = a3.get_legend_handles_labels()
     a2.legend(h1 + h2, l1 + l2, fontsize=7, loc="center right")
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    save_figure(fig, path, dpi=120)
     plt.close(fig)
 
 
@@ -205,5 +206,5 @@ def run(cfg: Config, out: Path, seeds: int = 10, workers: int | None = None,
         "fig4": f4,
         "figures": ["fig3_trajectories.png", "fig4_burst_modulation.png", "fig5_errors.png"],
     }
-    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    write_text_atomic(out / "summary.json", json.dumps(summary, indent=2) + "\n")
     return summary

@@ -134,7 +134,7 @@ def reproduce(cfg: Config, out: Path, full: bool = False, workers: int | None = 
             s1 = E1.run(c1, d1, seeds=z1["seeds"], workers=workers, resume=True,
                         backend=backend, address=address, progress=False)
             s1["extra"] = finish_extras(c1, d1, z1["seeds"], replays)  # every seed's replays
-            (d1 / "summary.json").write_text(json.dumps(s1, indent=2) + "\n")
+            write_text_atomic(d1 / "summary.json", json.dumps(s1, indent=2) + "\n")
             steps.update(1)
             s2 = f2.result()
             steps.update(1)
@@ -146,15 +146,16 @@ def reproduce(cfg: Config, out: Path, full: bool = False, workers: int | None = 
         claims = R.all_claims(results)
         results["claims"] = [c.to_dict() for c in claims]
         results["training_length"] = training_length(results)
-        (out / "results.json").write_text(json.dumps(results, indent=2) + "\n")
+        write_text_atomic(out / "results.json", json.dumps(results, indent=2) + "\n")
         blocks = report_blocks(results, claims, (out / "config.toml").read_text())
-        (out / "REPORT.md").write_text(R.to_markdown(blocks))
-        (out / "REPORT.html").write_text(R.to_html(blocks, "elegant_mj reproduction report"))
+        write_text_atomic(out / "REPORT.md", R.to_markdown(blocks))
+        write_text_atomic(out / "REPORT.html",
+                          R.to_html(blocks, "elegant_mj reproduction report"))
         steps.update(1)
     finally:
         steps.close()
     wall = time.perf_counter() - t0
-    (out / "timing.json").write_text(json.dumps(
+    write_text_atomic(out / "timing.json", json.dumps(
         {"wall_s": round(wall, 2), "learning_runs_s": round(t_units, 2), "backend": backend,
          "workers": workers, "resumed": resume, "calibration_s": round(t_cal, 3),
          "warm_up_s": round(t_warm, 3), "batch_start": batch_start, "batch_end": batch_end,

@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from elegant_mj.config import PRESETS, Config, merge_dict, set_value, to_dict, validate
+from elegant_mj.files import remove, save_npy, write_text_atomic
 from elegant_mj.sim.runner import RUN_FILES
 
 
@@ -117,9 +118,7 @@ def run_unit(spec: dict[str, Any]) -> dict[str, Any]:
 
     def keep_snapshot(trial: int, _res: Any, w: np.ndarray) -> None:
         if trial in snaps:
-            tmp = out / (_snapshot(trial) + ".tmp.npy")
-            np.save(tmp, w)
-            tmp.replace(out / _snapshot(trial))
+            save_npy(out / _snapshot(trial), w)
 
     with optional_logger(cfg, out / "log.mcap") as logger:  # `experiment --mcap`: one per run
         summary = learn(cfg, out, resume=True, logger=logger, on_trial=keep_snapshot,
@@ -128,7 +127,7 @@ def run_unit(spec: dict[str, Any]) -> dict[str, Any]:
         # Killed between a snapshot trial's checkpoint and its snapshot (or resumed from a run
         # without snapshots): the weights after that trial are gone, so run it again whole.
         for name in _RUN_FILES:
-            (out / name).unlink(missing_ok=True)
+            remove(out / name)
         summary = learn(cfg, out, resume=False, on_trial=keep_snapshot, calibration=cal)
     result: dict[str, Any] = {"name": spec["name"], "summary": summary.to_dict()}
     n_post = int(spec.get("post_trials", 0))
@@ -144,14 +143,12 @@ def run_unit(spec: dict[str, Any]) -> dict[str, Any]:
         for i in range(n_post):
             res = runner.run(d0_for_trial(cfg, cfg.run.seed + 1_000_003, i))
             lines.append(json.dumps(res.record(i + 1)))
-        (out / "post.jsonl").write_text("\n".join(lines) + "\n")
+        write_text_atomic(out / "post.jsonl", "\n".join(lines) + "\n")
     result["config"] = spec["config"]
     result["post_trials"] = n_post
     if snaps:
         result["snapshots"] = snaps
-    tmp = out / "unit.json.tmp"
-    tmp.write_text(json.dumps(result, indent=2))
-    tmp.replace(out / "unit.json")
+    write_text_atomic(out / "unit.json", json.dumps(result, indent=2))
     post_steps = sum(json.loads(x)["physics_steps"] for x in lines)
     result["timing"] = {"start": t_start, "end": time.time(), "pid": os.getpid(),
                         "host": socket.gethostname(), "calibration_s": round(t_cal, 4),
@@ -184,9 +181,9 @@ def clear_stale(spec: dict[str, Any], resume: bool) -> None:
         if _same_but_trials(saved, spec["config"]):
             return  # the same run, maybe extended: `learn` checks and continues it
     for name in _RUN_FILES:
-        (d / name).unlink(missing_ok=True)
+        remove(d / name)
     for snap in d.glob("weights-at-*.npy"):
-        snap.unlink()
+        remove(snap)
 
 
 def _same_but_trials(saved: Any, config: dict[str, Any]) -> bool:

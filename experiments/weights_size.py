@@ -23,6 +23,7 @@ from elegant_mj.experiments.units import unit_spec
 from elegant_mj.experiments.zones import BROAD_RUN, CENTRES, HALF_WINDOW, ZERO_W, zero_zones
 
 from elegant_mj.config import Config, save_toml
+from elegant_mj.files import save_figure, write_text_atomic
 from elegant_mj.sim.calibration import calibrate
 
 SCALES = (0.6, 1.1, 1.4)
@@ -125,7 +126,7 @@ def analyse(cfg: Config, out: Path, p: dict[str, Any]) -> dict[str, Any]:
         "figures": ["fig7_weights_vs_size.png"],
     }
     fig7(summary, weights, out / summary["figures"][0])
-    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    write_text_atomic(out / "summary.json", json.dumps(summary, indent=2) + "\n")
     return summary
 
 
@@ -153,7 +154,7 @@ def fig7(s: dict[str, Any], weights: list[np.ndarray], path: Path) -> None:
     fig.suptitle("Fig. 7: learned weights against obstacle size (grey: seeds; green: windows "
                  f"around {', '.join(map(str, CENTRES))}; band: |w| < {ZERO_W})", fontsize=9)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    save_figure(fig, path, dpi=120)
     plt.close(fig)
 
 

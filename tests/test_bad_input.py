@@ -25,11 +25,13 @@ import numpy as np
 import pytest
 
 from elegant_mj.cli import main
+from elegant_mj.cli.ownership import MARKER
 from elegant_mj.config import Config, save_toml
 
 TINY = ["--trials", "2", "--set", "trial.timeout_cycles=2", "--quiet"]
 """Two trials of at most two CPG cycles: the smallest real run."""
 LONG = "x" * 300
+_DOCS = Path(__file__).resolve().parents[1] / "docs"
 
 
 # ---- the base run every run-file case damages a copy of -----------------------------------------
@@ -192,7 +194,7 @@ def _saved_experiment(cmd: list[str], **fields: object) -> Callable[[Ctx], list[
     `fields` changed), resumed with `cmd`."""
     def setup(c: Ctx) -> list[str]:
         d = c.root / "exp"
-        d.mkdir()
+        _mark(d, "reproduce" if cmd[0] == "reproduce" else f"experiment {cmd[1]}")
         cfg = Config()
         for k, v in fields.items():
             sec, key = k.split("__")
@@ -223,8 +225,16 @@ def _huge_header(c: Ctx) -> Path:
 def _unit_file_dir(c: Ctx) -> list[str]:
     d = c.root / "e" / "seed-001" / "log.mcap"
     d.mkdir(parents=True)
+    _mark(c.root / "e", "experiment quick-learning")
     return ["experiment", "quick-learning", "--out", str(c.root / "e"), "--seeds", "2",
             "--mcap", *TINY[:-1]]
+
+
+def _mark(d: Path, maker: str) -> Path:
+    """Make `d` a directory of `elegant-mj MAKER`, as that command would have left it."""
+    d.mkdir(parents=True, exist_ok=True)
+    (d / MARKER).write_text(json.dumps({"made_by": maker}) + "\n")
+    return d
 
 
 def _deep(n: int, open_: str, close: str) -> str:
@@ -259,6 +269,16 @@ CASES: list[tuple[str, Callable[[Ctx], list[str]], str]] = [
                                    "dask", "--address", "tcp://host"], "--address"),
     ("address-bad-scheme", lambda c: ["reproduce", "--out", str(c.root / "r"), "--backend",
                                       "dask", "--address", "http://h:8786"], "--address"),
+    ("address-tls", lambda c: ["reproduce", "--out", str(c.root / "r"), "--backend", "dask",
+                               "--address", "tls://h:8786"], "other schemes"),
+    ("address-ucx", lambda c: ["study", "gating", "--out", str(c.root / "s"), "--backend",
+                               "dask", "--address", "ucx://h:8786"], "other schemes"),
+    ("address-ws", lambda c: ["experiment", "quick-learning", "--out", str(c.root / "e"),
+                              "--backend", "dask", "--address", "ws://h:8786"], "tcp://"),
+    ("mujoco-gl-bogus", lambda c: (c.env.update(MUJOCO_GL="bogus"), [
+        "learn", "--out", str(c.root / "n"), *TINY])[1], "MUJOCO_GL='bogus'"),
+    ("mujoco-gl-bogus-rollout", lambda c: (c.env.update(MUJOCO_GL="glx "), [
+        "rollout", "--episodes", "1"])[1], "MUJOCO_GL='glx '"),
     ("address-without-dask", lambda c: ["reproduce", "--out", str(c.root / "r"),
                                         "--address", "tcp://h:8786"], "--backend dask"),
     ("seeds-0", lambda c: ["experiment", "quick-learning", "--out", str(c.root / "e"),
@@ -371,7 +391,7 @@ CASES: list[tuple[str, Callable[[Ctx], list[str]], str]] = [
     ("summary-is-dir", _run_file_is_dir("summary.json", "--resume"), "is a directory"),
     ("calibration-is-dir", _run_file_is_dir("calibration.json", "--resume"), "is a directory"),
     ("mcap-log-is-dir", _run_file_is_dir("log.mcap", "--resume", "--mcap"), "is a directory"),
-    ("fresh-log-is-dir", lambda c: (c.root / "n" / "log.mcap").mkdir(parents=True) or [
+    ("fresh-log-is-dir", lambda c: (_mark(c.root / "n", "learn") / "log.mcap").mkdir() or [
         "learn", "--out", str(c.root / "n"), "--mcap", *TINY], "is a directory"),
     # trials.jsonl
     ("trials-random-bytes", _trials_bytes(b"\x00\x9f\xff" + os.urandom(200) + b"\n"
@@ -471,8 +491,7 @@ CASES: list[tuple[str, Callable[[Ctx], list[str]], str]] = [
      "not a regular file"),
     ("log-recover-onto-device", lambda c: ["log", "recover", str(c.mcap()), "/dev/full"],
      "not a regular file"),
-    ("mcap-log-is-fifo", lambda c: (os.mkfifo(c.root / "n" / "log.mcap") if (
-        c.root / "n").mkdir() is None else None, [
+    ("mcap-log-is-fifo", lambda c: (os.mkfifo(_mark(c.root / "n", "learn") / "log.mcap"), [
         "learn", "--out", str(c.root / "n"), "--mcap", *TINY])[1], "not a regular file"),
     ("log-recover-onto-dir", lambda c: ["log", "recover", str(c.mcap()), str(c.root)],
      "directory"),
@@ -534,6 +553,29 @@ CASES: list[tuple[str, Callable[[Ctx], list[str]], str]] = [
     ("reproduce-resume-saved-differs", _saved_experiment(["reproduce", "--preset", "default"],
                                                          run__seed=3),
      "run.seed"),
+    # directories that are not the command's own (tests/test_out_dirs.py: locks, docs/)
+    ("compare-out-empty", lambda c: ["compare", "--out", ""], "--out is empty"),
+    ("compare-out-users-dir", lambda c: (c.file("config.toml", "[mine]\n"),
+                                         c.file("REPORT.md", "# mine\n"),
+                                         ["compare", "--out", "."])[2], "not made by"),
+    ("learn-out-users-dir", lambda c: ["learn", "--out", str(c.file("d/x.txt", "x").parent),
+                                       *TINY], "not made by elegant-mj"),
+    ("study-over-another-study", lambda c: ["study", "noise", "--resume", "--out",
+                                            str(_mark(c.root / "s", "study gating"))],
+     "made by `elegant-mj study gating`"),
+    ("study-over-legacy-study", lambda c: (
+        c.file("s/config.toml", (_DOCS / "studies/gating/config.toml").read_bytes()),
+        c.file("s/results.json", (_DOCS / "studies/gating/results.json").read_bytes()),
+        ["study", "noise", "--resume", "--out", str(c.root / "s")])[2],
+     "holds the files of `elegant-mj study gating`"),
+    ("reproduce-over-a-learn-run", lambda c: ["reproduce", "--resume", "--out", str(c.run())],
+     "made by `elegant-mj learn`"),
+    ("learn-inside-a-reproduction", lambda c: ["learn", "--out", str(
+        _mark(c.root / "r", "reproduce") / "exp1_quick_learning" / "seed-000"), *TINY],
+     "lies inside"),
+    ("marker-corrupt", lambda c: (c.file("m/" + MARKER, "{not json"),
+                                  ["learn", "--out", str(c.root / "m"), *TINY])[1],
+     "directory marker"),
     ("reproduce-resume-sizes", lambda c: (
         _saved_experiment(["reproduce", "--full"])(c),
         (c.root / "exp" / "sizes.json").write_text(json.dumps(
@@ -681,7 +723,7 @@ def test_read_only_filesystem(small_fs, tmp_path, capsys):
 
 # ---- real processes: signals and a closed stdout ------------------------------------------------
 def _spawn(args: list[str], cwd: Path, **kw) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "elegant_mj.cli", *args], cwd=cwd,
+    return subprocess.Popen([sys.executable, "-m", "elegant_mj", *args], cwd=cwd,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kw)
 
 
@@ -782,7 +824,7 @@ def test_broken_pipe_on_stdout(base_run, tmp_path):
 
 
 def test_closed_stderr(tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "elegant_mj.cli", "learn", "--out", ""],
+    proc = subprocess.run([sys.executable, "-m", "elegant_mj", "learn", "--out", ""],
                           cwd=tmp_path, stderr=subprocess.DEVNULL, stdout=subprocess.PIPE,
                           timeout=60, preexec_fn=lambda: os.close(2))
     assert proc.returncode == 2

@@ -112,7 +112,9 @@ def test_an_interrupt_while_a_line_is_written_waits_for_it(tmp_path, cfg, calibr
     def stop(_signum, _frame):
         raise _Stop
 
-    monkeypatch.setattr(R, "open", lambda *a, **k: Interrupting(open(*a, **k)), raising=False)
+    from elegant_mj import files
+
+    monkeypatch.setattr(R, "open_append", lambda p: Interrupting(files.open_append(p)))
     # Another thread, as tqdm's monitor or a pool's manager.
     done = threading.Event()
     other = threading.Thread(target=done.wait, daemon=True)

@@ -16,7 +16,7 @@ from elegant_mj.cli import main
 
 def _run(args: list[str], tmp_path: Path) -> subprocess.CompletedProcess:
     env = dict(os.environ)
-    return subprocess.run([sys.executable, "-m", "elegant_mj.cli", *args], capture_output=True,
+    return subprocess.run([sys.executable, "-m", "elegant_mj", *args], capture_output=True,
                           text=True, cwd=tmp_path, env=env, timeout=600)
 
 

@@ -86,7 +86,7 @@ def cluster(tmp_path_factory) -> Iterator[tuple[str, Path]]:
 
 def _reproduce(out: Path, *extra: str) -> subprocess.Popen[bytes]:
     env = {**os.environ, SIZES_ENV: json.dumps(SIZES)}
-    return subprocess.Popen([sys.executable, "-m", "elegant_mj.cli", "reproduce", "--quick",
+    return subprocess.Popen([sys.executable, "-m", "elegant_mj", "reproduce", "--quick",
                              "--out", str(out), "--workers", "2", *extra], env=env,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
 

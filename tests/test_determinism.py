@@ -12,7 +12,7 @@ import numpy as np
 
 def _learn_in(out: str) -> str:
     env = dict(os.environ)
-    r = subprocess.run([sys.executable, "-m", "elegant_mj.cli", "learn", "--trials", "4",
+    r = subprocess.run([sys.executable, "-m", "elegant_mj", "learn", "--trials", "4",
                         "--seed", "7", "--out", out, "--quiet"], capture_output=True, text=True,
                        env=env, timeout=600)
     assert r.returncode == 0, r.stderr

@@ -62,9 +62,10 @@ def test_specs():
         assert spec.shape == (1,) and spec.dtype == np.float64
         assert np.all(np.isfinite(spec.minimum)) and np.all(np.isfinite(spec.maximum))
         spec.validate(ts.observation[key])
-    # The physical bounds: the hip's joint range (+ its soft-limit margin), the activation range.
+    # The hip-angle sensor's range (+-pi/2: the soft joint limit is no bound), the activation
+    # range (tests/test_env_bounds.py: every observation stays inside under any action).
     assert (obs_spec["hip_angle"].minimum[0], obs_spec["hip_angle"].maximum[0]) == \
-        pytest.approx((-0.1, 1.4))
+        pytest.approx((-np.pi / 2, np.pi / 2))
     assert (obs_spec["flex"].minimum[0], obs_spec["flex"].maximum[0]) == (0.0, 20.0)
     assert env.reward_spec().shape == () and env.discount_spec().shape == ()
     assert env.control_timestep() == pytest.approx(Config().model.timestep)

@@ -58,8 +58,8 @@ def test_spaces_are_float32_with_physical_bounds(cal):
     assert o.dtype == np.float32 and o.shape == (len(E.OBSERVATION_KEYS),)
     assert np.all(np.isfinite(o.low)) and np.all(np.isfinite(o.high))
     keys = list(E.OBSERVATION_KEYS)
-    assert o.low[keys.index("hip_angle")] == pytest.approx(-0.1)
-    assert o.high[keys.index("hip_angle")] == pytest.approx(1.4)
+    assert o.low[keys.index("hip_angle")] == pytest.approx(-np.pi / 2)
+    assert o.high[keys.index("hip_angle")] == pytest.approx(np.pi / 2)
     assert (o.low[keys.index("foot_down")], o.high[keys.index("foot_down")]) == (0.0, 1.0)
     # Action -1 presses the foot down; +1 is the servo set-point at the hip's 1.3 rad limit.
     assert env.lift_of(-1.0) == 0.0 and env.lift_of(1.0) == pytest.approx(1.4)
@@ -224,3 +224,66 @@ def test_registered_whichever_is_imported_first(first):
     alone, registered = r.stdout.split()
     assert registered == "True"
     assert alone == ("False" if first == "elegant_mj" else "True")
+
+
+# ---- the Python API as Gymnasium users expect (issue 23) ----------------------------------------
+def test_numpy_scalars_are_accepted_wherever_a_number_is(cal):
+    env = gym.make("elegant_mj/Stepping-v0", obstacle_scale=np.float32(1.2),
+                   control_timestep=np.float64(0.01), overrides=SHORT, calibration=cal)
+    u = env.unwrapped
+    assert u.cfg.trial.scale == pytest.approx(1.2) and u.n_sub == 5
+    obs, _ = env.reset(seed=np.int64(3), options={"d0": np.float32(6.5)})
+    assert u.episode.d0 == pytest.approx(6.5)
+    ref, _ = _env(cal, obstacle_scale=float(np.float32(1.2))).reset(seed=3, options={"d0": 6.5})
+    assert np.array_equal(obs, ref)
+    env.step(np.float32(0.3))  # a scalar action, as a box of shape (1,) takes it
+    env.close()
+    assert E.load(obstacle_scale=np.float32(0.8), seed=np.int64(2), random=np.int32(4),
+                  first_episode=np.uint8(1), flat_observation=np.bool_(True),
+                  reward={"touch": np.float32(0.5)}).task.cfg.run.seed == 2
+
+
+@pytest.mark.parametrize(("kwargs", "needle"), [
+    ({"control_timestep": float("nan")}, "control_timestep"),
+    ({"control_timestep": float("inf")}, "control_timestep"),
+    ({"control_timestep": -0.01}, "control_timestep"),
+    ({"control_timestep": True}, "control_timestep"),
+    ({"obstacle_scale": "big"}, "obstacle_scale"),
+    ({"obstacle_scale": np.bool_(True)}, "obstacle_scale"),
+    ({"obstacle_scale": float("nan")}, "obstacle_scale"),
+    ({"obstacle_scale": 4.0}, "obstacle_scale"),
+    ({"render_mode": 3}, "render_mode"),
+    ({"reward": {"touch": "x"}}, "reward weight touch"),
+    ({"frame_skip": 2}, "frame_skip"),
+])
+def test_a_bad_keyword_is_a_value_and_type_error_naming_it(cal, kwargs, needle):
+    for kind in (ValueError, TypeError):
+        with pytest.raises(kind, match=needle):
+            _env(cal, **kwargs)
+
+
+@pytest.mark.parametrize(("options", "needle"), [
+    ([("d0", 6.5)], "reset options must be a dict"),
+    ("d0", "reset options must be a dict"),
+    ({"d0": float("nan")}, "d0"),
+    ({"d0": "far"}, "d0"),
+    ({"d0": 99.0}, "d0"),
+    ({"start": 6.5}, "start"),
+    ({1: 2}, "unknown reset option"),
+])
+def test_bad_reset_options_name_themselves(cal, options, needle):
+    env = _env(cal)
+    with pytest.raises(ValueError, match=needle):
+        env.reset(options=options)
+    with pytest.raises(TypeError, match=needle):
+        env.reset(options=options)
+
+
+def test_step_and_reset_after_close_are_clear_errors(cal):
+    env = _env(cal)
+    env.reset(seed=0)
+    env.close()
+    env.close()  # twice is fine
+    for call in (lambda: env.step(np.zeros(1, dtype=np.float32)), env.reset, env.render):
+        with pytest.raises(RuntimeError, match="closed SteppingEnv"):
+            call()

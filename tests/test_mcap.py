@@ -463,11 +463,11 @@ def test_cli_errors_are_one_line_and_exit_2(logged, tmp_path):
     bad.write_bytes(b"\x89MC")
     for args in (["log", "info", str(bad)], ["log", "info", str(tmp_path)],
                  ["log", "recover", str(logged[0]), str(tmp_path)]):
-        r = subprocess.run([sys.executable, "-m", "elegant_mj.cli", *args], capture_output=True,
+        r = subprocess.run([sys.executable, "-m", "elegant_mj", *args], capture_output=True,
                            text=True, timeout=120)
         assert r.returncode == 2 and r.stdout == "", (args, r.stdout)
         assert r.stderr.count("\n") == 1 and r.stderr.startswith("elegant-mj: error: ")
-    proc = subprocess.Popen([sys.executable, "-m", "elegant_mj.cli", "log", "info",
+    proc = subprocess.Popen([sys.executable, "-m", "elegant_mj", "log", "info",
                              str(logged[0])], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     proc.stdout.close()  # like `| head` exiting before the output is written
     err = proc.stderr.read().decode()
@@ -706,7 +706,7 @@ def test_bench_paths(cfg, calibration, params, tmp_path):
 # ---- crash safety, in a subprocess -------------------------------------------------------------
 def _learn(out: Path, trials: int = 50, resume: bool = False) -> subprocess.Popen:
     return subprocess.Popen(
-        [sys.executable, "-m", "elegant_mj.cli", "learn", "--mcap", "--trials", str(trials),
+        [sys.executable, "-m", "elegant_mj", "learn", "--mcap", "--trials", str(trials),
          "--out", str(out), "--quiet", *(["--resume"] if resume else [])],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=dict(os.environ))
 
@@ -746,7 +746,7 @@ def test_sigterm_leaves_a_valid_file_and_resume_completes_it(tmp_path, calibrati
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 0, err
     assert _complete_trials(out / "log.mcap") == list(range(1, done + 3))
-    r = subprocess.run([sys.executable, "-m", "elegant_mj.cli", "log", "info",
+    r = subprocess.run([sys.executable, "-m", "elegant_mj", "log", "info",
                         str(out / "log.mcap")], capture_output=True, text=True, timeout=120)
     assert "missing trials: none" in r.stdout and f"trials: {done + 2} (" in r.stdout
 
@@ -770,7 +770,7 @@ def test_kill_9_then_recover(tmp_path, calibration):
             for _ in StreamReader(fh, validate_crcs=True).records:
                 pass
     assert not LI.info(log).complete
-    r = subprocess.run([sys.executable, "-m", "elegant_mj.cli", "log", "recover", str(log),
+    r = subprocess.run([sys.executable, "-m", "elegant_mj", "log", "recover", str(log),
                         str(tmp_path / "fixed.mcap")], capture_output=True, text=True,
                        timeout=120)
     assert r.returncode == 0, r.stderr

@@ -122,7 +122,7 @@ def test_study_command_line_errors(tmp_path):
     for argv, env_ in ((["study", "nonsense", "--out", str(tmp_path / "a")], None),
                        (["study", "gating", "--out", str(f)], None),
                        (["study", "gating", "--out", str(tmp_path / "d")], env)):
-        r = subprocess.run([sys.executable, "-m", "elegant_mj.cli", *argv], capture_output=True,
+        r = subprocess.run([sys.executable, "-m", "elegant_mj", *argv], capture_output=True,
                            text=True, env=env_, timeout=300)
         assert r.returncode == 2, (argv, r.stderr)
         lines = r.stderr.strip().splitlines()

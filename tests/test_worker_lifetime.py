@@ -64,7 +64,7 @@ def test_kill_9_of_reproduce_leaves_no_live_worker(tmp_path, backend):
     tmp.mkdir()
     env = {**os.environ, SIZES_ENV: json.dumps(_SIZES), "TMPDIR": str(tmp)}
     proc = subprocess.Popen(
-        [sys.executable, "-m", "elegant_mj.cli", "reproduce", "--quick", "--out", str(out),
+        [sys.executable, "-m", "elegant_mj", "reproduce", "--quick", "--out", str(out),
          "--workers", "2", "--backend", backend], env=env,
         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     workers: list[int] = []

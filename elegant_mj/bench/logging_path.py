@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import atexit
-import shutil
 import tempfile
 import time
 from collections.abc import Callable
@@ -11,6 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from elegant_mj.config import Config
+from elegant_mj.files import remove, remove_tree
 from elegant_mj.logs.info import info
 from elegant_mj.logs.run_logger import McapRunLogger, log_every_for
 from elegant_mj.logs.scene import LegGeometry
@@ -30,7 +30,7 @@ def bench_logging_paths(cfg: Config, cal: Any, trials: int = 10) -> dict[str, Ca
     less."""
     geometry = LegGeometry.from_config(cfg)
     tmp = Path(tempfile.mkdtemp(prefix="elegant_mj_bench_"))
-    atexit.register(shutil.rmtree, tmp, True)
+    atexit.register(remove_tree, tmp)
     last = {"calls": 0, "bytes": 0.0, "sim_s": 0.0, "messages": 0.0, "cpu": 0.0}
 
     def logging() -> float:
@@ -38,7 +38,7 @@ def bench_logging_paths(cfg: Config, cal: Any, trials: int = 10) -> dict[str, Ca
         last["calls"] += 1
         runner = TrialRunner(cfg, params_for(cfg, cal), log_every=log_every_for(cfg))
         logger = McapRunLogger(path, cfg, geometry=geometry, calibration=cal, resume=False,
-                               install_sigterm=False, source="bench")
+                               source="bench")
         steps = 0
         t0 = time.perf_counter()
         c0 = time.process_time()
@@ -52,7 +52,7 @@ def bench_logging_paths(cfg: Config, cal: Any, trials: int = 10) -> dict[str, Ca
         last["bytes"] = float(path.stat().st_size)
         last["sim_s"] = steps * cfg.model.timestep
         last["messages"] = float(info(path).messages)
-        path.unlink()
+        remove(path)
         return steps / elapsed
 
     def bytes_per_sim_s() -> float:

@@ -4,13 +4,14 @@ flags, checks its paths and calls the library."""
 from __future__ import annotations
 
 import argparse
-import os
 import re
 from pathlib import Path
 
-from elegant_mj.cli.paths import check_out_dir, check_out_file, check_run_file
+from elegant_mj.cli.ownership import claim
+from elegant_mj.cli.paths import check_out_file, check_run_file
 from elegant_mj.config import Config, apply_overrides, load_toml, resolve, set_value, validate
 from elegant_mj.errors import ConfigError, ResumeError
+from elegant_mj.files import write_text_atomic, write_text_in_place
 
 
 def _resolve(args: argparse.Namespace, base: Config | None = None, **fields: object) -> Config:
@@ -44,7 +45,9 @@ def _workers(n: int | None) -> int | None:
     return n
 
 
-_ADDRESS = re.compile(r"((tcp|tls|ucx|ws|wss)://)?([A-Za-z0-9_.-]+|\[[0-9A-Fa-f:.]+\]):(\d{1,5})")
+# tcp only: tls://, ucx:// and ws:// need a security or transport configuration this command
+# does not take, and ended in "internal error" inside Dask's client.
+_ADDRESS = re.compile(r"(tcp://)?([A-Za-z0-9_.-]+|\[[0-9A-Fa-f:.]+\]):(\d{1,5})")
 
 
 def _address(args: argparse.Namespace) -> str | None:
@@ -54,20 +57,24 @@ def _address(args: argparse.Namespace) -> str | None:
     if args.backend != "dask":
         raise ConfigError("--address is a Dask scheduler address; it needs --backend dask")
     m = _ADDRESS.fullmatch(a)
-    if m is None or not 1 <= int(m.group(4)) <= 65535:
-        raise ConfigError(f"--address {a!r} is not a Dask scheduler address "
-                          f"(e.g. tcp://host:8786)")
+    if m is None or not 1 <= int(m.group(3)) <= 65535:
+        raise ConfigError(f"--address {a!r} is not a tcp:// Dask scheduler address "
+                          f"(e.g. tcp://host:8786; other schemes are not supported)")
     return a
 
 
 def _cmd_learn(args: argparse.Namespace) -> None:
-    from elegant_mj.sim.run_files import check_run_dir, load_weights, read_trials
-    from elegant_mj.sim.runner import learn
-
     if args.resume and args.weights:
         raise ResumeError("--resume continues the run's own weights; it cannot start from "
                           "--weights (drop one of them)")
-    out = check_out_dir(args.out)
+    with claim(args.out, "learn") as out:
+        _learn(args, out)
+
+
+def _learn(args: argparse.Namespace, out: Path) -> None:
+    from elegant_mj.sim.run_files import check_run_dir, load_weights, read_trials
+    from elegant_mj.sim.runner import learn
+
     cfg = _resolve(args, _resume_base(args, out), **{
         "trial.scale": args.scale, "run.trials": args.trials, "run.seed": args.seed})
     if args.mcap:
@@ -99,56 +106,51 @@ def _cmd_learn(args: argparse.Namespace) -> None:
 def _cmd_experiment(args: argparse.Namespace) -> None:
     from elegant_mj.experiments import registry
 
-    out = check_out_dir(args.out)
-    cfg = _resolve(args, _resume_base(args, out), **{"run.trials": args.trials})
-    if args.mcap:
-        cfg.log.mcap = True
-    registry.run_experiment(args.name, cfg, out, seeds=args.seeds,
-                            workers=_workers(args.workers), resume=args.resume, mcap=args.mcap,
-                            backend=args.backend, address=_address(args))
+    workers, address = _workers(args.workers), _address(args)
+    with claim(args.out, f"experiment {args.name}") as out:
+        cfg = _resolve(args, _resume_base(args, out), **{"run.trials": args.trials})
+        if args.mcap:
+            cfg.log.mcap = True
+        registry.run_experiment(args.name, cfg, out, seeds=args.seeds, workers=workers,
+                                resume=args.resume, mcap=args.mcap, backend=args.backend,
+                                address=address)
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> None:
     from elegant_mj.experiments.reproduce import reproduce
 
-    out = check_out_dir(args.out)
     workers, address = _workers(args.workers), _address(args)
-    cfg = _resolve(args, _resume_base(args, out))
-    reproduce(cfg, out, full=args.full, workers=workers, backend=args.backend,
-              address=address, resume=args.resume)
-    if args.extended:
-        from elegant_mj.experiments.studies.run import extend_report
+    with claim(args.out, "reproduce") as out:
+        cfg = _resolve(args, _resume_base(args, out))
+        reproduce(cfg, out, full=args.full, workers=workers, backend=args.backend,
+                  address=address, resume=args.resume)
+        if args.extended:
+            from elegant_mj.experiments.studies.run import extend_report
 
-        extend_report(cfg, out, full=args.full, workers=workers, backend=args.backend,
-                      address=address, resume=args.resume)
+            extend_report(cfg, out, full=args.full, workers=workers, backend=args.backend,
+                          address=address, resume=args.resume)
 
 
 def _cmd_study(args: argparse.Namespace) -> None:
     from elegant_mj.experiments.studies.run import run_study
 
-    out = check_out_dir(args.out)
     workers, address = _workers(args.workers), _address(args)
-    cfg = _resolve(args, _resume_base(args, out))
-    run_study(args.name, cfg, out, full=args.full, workers=workers, resume=args.resume,
-              backend=args.backend, address=address, progress=not args.quiet)
+    with claim(args.out, f"study {args.name}") as out:
+        cfg = _resolve(args, _resume_base(args, out))
+        run_study(args.name, cfg, out, full=args.full, workers=workers, resume=args.resume,
+                  backend=args.backend, address=address, progress=not args.quiet)
 
 
 def _cmd_model(args: argparse.Namespace) -> None:
-    from elegant_mj.sim.model import export_xml
+    from elegant_mj.sim.model import scene_xml
 
     path = check_out_file(args.path, "model export")
     cfg = _resolve(args, **{"trial.scale": args.scale})
     if path.is_file() or not path.exists():
         path.parent.mkdir(parents=True, exist_ok=True)
-        # Export beside the target and rename it over, so that a failed write keeps the old.
-        tmp = path.with_name(path.name + ".tmp")
-        try:
-            export_xml(cfg, tmp)
-            os.replace(tmp, path)
-        finally:
-            tmp.unlink(missing_ok=True)
+        write_text_atomic(path, scene_xml(cfg))  # a failed write keeps the old file
     else:
-        export_xml(cfg, path)  # a device or pipe: written as it is
+        write_text_in_place(path, scene_xml(cfg))  # a device or pipe: written as it is
     print(f"wrote {path}")
 
 
@@ -170,8 +172,6 @@ def _cmd_bench(args: argparse.Namespace) -> None:
 def _cmd_rollout(args: argparse.Namespace) -> None:
     from elegant_mj.cli.rollout import rollout_command
 
-    if args.out is not None:
-        check_out_dir(args.out)
     if args.video is not None:
         check_out_file(args.video, "--video")
     if args.seed is not None and args.seed < 0:
@@ -179,13 +179,19 @@ def _cmd_rollout(args: argparse.Namespace) -> None:
     # --seed, if given, sets run.seed; otherwise run.seed from --config/--set/the preset.
     cfg = _resolve(args, **{"trial.scale": args.scale, "run.seed": args.seed})
     args.seed = cfg.run.seed
-    rollout_command(cfg, args)
+    if args.out is None:
+        rollout_command(cfg, args, None)
+        return
+    with claim(args.out, "rollout") as out:
+        rollout_command(cfg, args, out)
 
 
 def _cmd_compare(args: argparse.Namespace) -> None:
     from elegant_mj.cli.compare import compare_command
 
-    compare_command(_resolve(args, **{"trial.scale": args.scale}), args)
+    cfg = _resolve(args, **{"trial.scale": args.scale})
+    with claim(args.out, "compare") as out:
+        compare_command(cfg, args, out)
 
 
 def _cmd_log(args: argparse.Namespace) -> None:

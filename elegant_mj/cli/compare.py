@@ -13,7 +13,7 @@ DEFAULT_SEEDS = 3
 DEFAULT_BUDGET = 500
 
 
-def compare_command(cfg: Config, args: argparse.Namespace) -> None:
+def compare_command(cfg: Config, args: argparse.Namespace, out: Path) -> None:
     learners = parse_learners(args.learners)
     seeds = args.seeds if args.seeds is not None else (
         QUICK["seeds"] if args.quick else DEFAULT_SEEDS)
@@ -21,7 +21,6 @@ def compare_command(cfg: Config, args: argparse.Namespace) -> None:
         QUICK["budget_trials"] if args.quick else DEFAULT_BUDGET)
     if args.quick:
         cfg.trial.timeout_cycles = QUICK["timeout_cycles"]
-    out = Path(args.out)
     results = run_compare(cfg, learners, seeds, budget, out)
     report = write_report(results, cfg, out)
     for r in results:

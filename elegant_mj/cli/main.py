@@ -11,6 +11,7 @@ import sys
 from typing import Any
 
 from elegant_mj.cli.commands import COMMANDS
+from elegant_mj.cli.environment import check_environment
 from elegant_mj.cli.parser import build_parser
 from elegant_mj.cli.safety import run_guarded
 
@@ -30,6 +31,7 @@ def _run(argv: list[str] | None) -> Any:
         args = build_parser().parse_args(argv)
     except SystemExit as exc:  # argparse: --help, or a one-line usage error
         return int(exc.code or 0) if not isinstance(exc.code, str) else 2
+    check_environment(args.command)
     _quiet_mujoco_warnings()
     COMMANDS[args.command](args)
     return 0
@@ -47,7 +49,10 @@ def entry() -> None:
     are left to the operating system. Every file is closed by then (`main` closes its own)."""
     code = main()
     import gc
+    import signal
 
+    for s in (signal.SIGINT, signal.SIGTERM):  # the command has ended: its code stands
+        signal.signal(s, signal.SIG_IGN)
     gc.freeze()
     sys.exit(code)
 

@@ -10,10 +10,10 @@ made when the run starts).
 from __future__ import annotations
 
 import os
-import tempfile
 from pathlib import Path
 
 from elegant_mj.errors import OutputPathError
+from elegant_mj.files import probe_writable
 
 
 def _nearest_existing(p: Path) -> Path:
@@ -43,12 +43,10 @@ def _show(p: Path) -> str:
 
 def _probe(d: Path, flag: str, p: Path) -> None:
     try:
-        fd, name = tempfile.mkstemp(dir=d, prefix=".elegant-mj-probe-")
+        probe_writable(d)
     except OSError as exc:
         raise OutputPathError(f"{flag} {_show(p)}: cannot write in {_show(d)} "
                               f"({exc.strerror or exc})") from None
-    os.close(fd)
-    os.unlink(name)
 
 
 def check_out_dir(text: str, flag: str = "--out") -> Path:

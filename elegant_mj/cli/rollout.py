@@ -27,6 +27,7 @@ from elegant_mj.cli.rollout_video import VideoRecorder
 from elegant_mj.config import Config, save_toml
 from elegant_mj.env import load, max_steps
 from elegant_mj.errors import ConfigError
+from elegant_mj.files import open_stream
 from elegant_mj.sim.runner import load_weights, save_weights
 
 
@@ -71,14 +72,13 @@ def _episode_sink(name: str, policy: Policy, out: Path | None, fh: IO[str] | Non
     return on_episode
 
 
-def rollout_command(cfg: Config, args: argparse.Namespace) -> None:
-    """`elegant-mj rollout`: see the module docstring."""
+def rollout_command(cfg: Config, args: argparse.Namespace, out: Path | None) -> None:
+    """`elegant-mj rollout`: see the module docstring. `out`: the claimed --out, or None."""
     _check_args(args)
     env = load(config=cfg, seed=args.seed)
     cfg = env.task.cfg
     weights = load_weights(args.weights, cfg.controller.n_cells) if args.weights else None
     policy = make_policy(args.policy, env, weights=weights, seed=args.seed)
-    out = Path(args.out) if args.out is not None else None
     # Everything opened is closed in reverse order, also on an error or Ctrl-C, so that the
     # video, the log and the JSONL stay valid.
     with contextlib.ExitStack() as stack:
@@ -95,9 +95,8 @@ def rollout_command(cfg: Config, args: argparse.Namespace) -> None:
             frames = FrameRecorder(env, policy, logger.log_every, max_steps(cfg))
         fh = None
         if out is not None:
-            out.mkdir(parents=True, exist_ok=True)
             save_toml(cfg, out / "config.toml")
-            fh = stack.enter_context(open(out / "rollouts.jsonl", "w", encoding="utf-8"))
+            fh = stack.enter_context(open_stream(out / "rollouts.jsonl"))
         records = rollout(env, policy, args.episodes, video=video, frames=frames,
                           on_episode=_episode_sink(args.policy, policy, out, fh, logger, frames))
     print(summary_line(records, args.policy, out))

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 from pathlib import Path
 
@@ -9,6 +10,7 @@ import numpy as np
 from dm_control.rl import control
 
 from elegant_mj.errors import ConfigError
+from elegant_mj.files import atomic_path
 
 VIDEO_FPS = 30.0
 VIDEO_SIZE = (360, 640)
@@ -38,11 +40,15 @@ class VideoRecorder:
         self.frames = 0
         self._render()  # fail before the file exists if rendering is unavailable
         self.path.parent.mkdir(parents=True, exist_ok=True)
+        # Encoded beside the target and renamed over it when closed (files.atomic_path).
+        self._file = contextlib.ExitStack()
+        tmp = self._file.enter_context(atomic_path(self.path))
         try:
             # macro_block_size 8: 640 x 360 goes in as is instead of being resized to 368.
-            self._writer = imageio.get_writer(str(self.path), fps=self.fps, codec="libx264",
+            self._writer = imageio.get_writer(str(tmp), fps=self.fps, codec="libx264",
                                               macro_block_size=8, quality=7)
         except (ImportError, RuntimeError, OSError) as exc:
+            self._file.__exit__(type(exc), exc, exc.__traceback__)
             raise ConfigError(f"cannot write video {self.path}: {exc}") from None
 
     def _render(self) -> np.ndarray:
@@ -64,3 +70,4 @@ class VideoRecorder:
 
     def close(self) -> None:
         self._writer.close()
+        self._file.close()

@@ -31,6 +31,7 @@ from elegant_mj.config import Config
 from elegant_mj.controllers._jit import njit
 from elegant_mj.env.episode import Episode
 from elegant_mj.env.physics import (
+    HIP_ANGLE_RANGE,
     HIP_VELOCITY_RANGE,
     OBSERVATION_KEYS,
     OBSTACLE_FORCE_RANGE,
@@ -155,11 +156,11 @@ class ElegantSteppingTask(base.Task):
 def observe(sd: np.ndarray, act: np.ndarray, idx: np.ndarray, ts: np.ndarray,
             out: np.ndarray) -> None:
     """Fill `out` (rows in OBSERVATION_KEYS order) from sensordata and what the monitor sensed
-    this step (stance, contact force, reflex). Hip velocity and force saturate at their sensor
-    ranges (physics.SENSOR_RANGES)."""
+    this step (stance, contact force, reflex). Hip angle, velocity and force saturate at their
+    sensor ranges (physics.SENSOR_RANGES)."""
     out[0, 0] = sd[idx[S.I_RANGE]]
     out[1, 0] = sd[idx[S.I_FOOT_Z]]
-    out[2, 0] = sd[idx[S.I_Q]]
+    out[2, 0] = min(max(sd[idx[S.I_Q]], -HIP_ANGLE_RANGE), HIP_ANGLE_RANGE)
     out[3, 0] = min(max(sd[idx[S.I_QDOT]], -HIP_VELOCITY_RANGE), HIP_VELOCITY_RANGE)
     out[4, 0] = act[0]
     out[5, 0] = ts[S.TS_DOWN]

@@ -16,6 +16,7 @@ Spaces, reward terms and `info` are tabled in docs/ENV.md.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from typing import Any, ClassVar
 
 import gymnasium as gym
@@ -24,9 +25,9 @@ import numpy as np
 from elegant_mj.controllers import REFLEX_NAMES
 from elegant_mj.env.dm_task import observe
 from elegant_mj.env.episode import Episode
-from elegant_mj.env.loading import calibration_for, resolve_config
+from elegant_mj.env.loading import calibration_for, integer, real, resolve_config
 from elegant_mj.env.physics import OBSERVATION_KEYS, ElegantPhysics
-from elegant_mj.errors import ConfigError, SimulationError
+from elegant_mj.errors import ArgumentError, SimulationError
 from elegant_mj.sim import sensing as S
 
 VIDEO_CAMERA = "side"
@@ -41,27 +42,25 @@ class SteppingEnv(gym.Env[np.ndarray, np.ndarray]):
     def __init__(self, obstacle_scale: float | None = None,
                  control_timestep: float | None = None, render_mode: str | None = None,
                  **options: Any) -> None:
+        self._closed = True  # until built: close() and __del__ of a refused env are no-ops
         known = {"config", "preset", "overrides", "calibration", "reward"}
         unknown = sorted(set(options) - known)
         if unknown:
-            raise ConfigError(f"unknown option(s) {', '.join(unknown)} for SteppingEnv "
-                              f"(known: obstacle_scale, control_timestep, render_mode, "
-                              f"{', '.join(sorted(known))})")
+            raise ArgumentError(f"unknown option(s) {', '.join(unknown)} for SteppingEnv "
+                                f"(known: obstacle_scale, control_timestep, render_mode, "
+                                f"{', '.join(sorted(known))})")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ConfigError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+            raise ArgumentError(f"render_mode must be None or 'rgb_array', got "
+                                f"{render_mode!r}")
         self.render_mode = render_mode
         cfg = resolve_config(obstacle_scale, None, options)
         if control_timestep is not None:
-            if isinstance(control_timestep, bool) or not isinstance(control_timestep,
-                                                                    int | float):
-                raise ConfigError(f"control_timestep must be a number of seconds, got "
-                                  f"{control_timestep!r}")
-            cfg.env.control_timestep = float(control_timestep)
+            cfg.env.control_timestep = real("control_timestep", control_timestep)
         dt = cfg.model.timestep
         n_sub = round(cfg.env.control_timestep / dt)
         if n_sub < 1 or not math.isclose(n_sub * dt, cfg.env.control_timestep, rel_tol=1e-9):
-            raise ConfigError(f"control_timestep {cfg.env.control_timestep} s is not a "
-                              f"multiple of model.timestep {dt} s")
+            raise ArgumentError(f"control_timestep {cfg.env.control_timestep} s is not a "
+                                f"positive multiple of model.timestep {dt} s")
         self.cfg = cfg
         self.n_sub = n_sub
         self.calibration = calibration_for(cfg, options.get("calibration"))
@@ -78,24 +77,27 @@ class SteppingEnv(gym.Env[np.ndarray, np.ndarray]):
         self._obs = np.empty((len(OBSERVATION_KEYS), 1))
         self._ready = False
         self._last_steps = 0
+        self._closed = False
 
     # ---- Gymnasium API -----------------------------------------------------------------------
     def reset(self, *, seed: int | None = None,
               options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
         """New trial. d0 ~ U[d0_min, d0_max] from `np_random`, or `options={"d0": S}`."""
-        super().reset(seed=seed)
-        options = options or {}
-        bad = sorted(set(options) - {"d0"})
+        self._check_open("reset")
+        super().reset(seed=None if seed is None else integer("seed", seed))
+        if options is None:
+            options = {}
+        if not isinstance(options, Mapping):
+            raise ArgumentError(f"reset options must be a dict, got {type(options).__name__}")
+        bad = sorted(map(str, set(options) - {"d0"}))
         if bad:
-            raise ConfigError(f"unknown reset option(s) {', '.join(bad)} (known: d0)")
+            raise ArgumentError(f"unknown reset option(s) {', '.join(bad)} (known: d0)")
         t = self.cfg.trial
         if "d0" in options:
-            d0 = options["d0"]
-            if isinstance(d0, bool) or not isinstance(d0, int | float) or not \
-                    t.d0_min <= d0 <= t.d0_max:
-                raise ConfigError(f"reset option d0 must be a number in [{t.d0_min}, "
-                                  f"{t.d0_max}] S, got {d0!r}")
-            d0 = float(d0)
+            d0 = real("reset option d0", options["d0"])
+            if not t.d0_min <= d0 <= t.d0_max:
+                raise ArgumentError(f"reset option d0 must be in [{t.d0_min}, {t.d0_max}] S, "
+                                    f"got {options['d0']!r}")
         else:
             d0 = float(self.np_random.uniform(t.d0_min, t.d0_max))
         self.physics.reset_trial(d0)
@@ -106,6 +108,7 @@ class SteppingEnv(gym.Env[np.ndarray, np.ndarray]):
         return self._observation(), self._info(0)
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        self._check_open("step")
         if not self._ready:
             raise RuntimeError("call reset() before step(), and again after an episode ends")
         a = np.asarray(action, dtype=np.float64).reshape(-1)
@@ -131,12 +134,21 @@ class SteppingEnv(gym.Env[np.ndarray, np.ndarray]):
         return self._observation(), ep.reward(), terminated, truncated, self._info(event)
 
     def render(self) -> np.ndarray | None:
+        self._check_open("render")
         if self.render_mode != "rgb_array":
             return None
         return self.physics.render(height=360, width=640, camera_id=VIDEO_CAMERA)
 
     def close(self) -> None:
-        self.physics.free()
+        if not self._closed:
+            self._closed = True
+            self._ready = False
+            self.physics.free()
+
+    def _check_open(self, call: str) -> None:
+        if self._closed:
+            raise RuntimeError(f"{call}() on a closed SteppingEnv; make a new one "
+                               f"(gymnasium.make)")
 
     # ---- helpers ---------------------------------------------------------------------------
     def observation_dict(self) -> dict[str, np.ndarray]:

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import copy
+import math
+import numbers
 from collections.abc import Mapping
 from typing import Any
 
@@ -13,7 +15,7 @@ from elegant_mj.config import Config, apply_overrides, physics_key, resolve, val
 from elegant_mj.env.dm_task import ElegantSteppingTask
 from elegant_mj.env.episode import REWARD_TERMS
 from elegant_mj.env.physics import ElegantPhysics
-from elegant_mj.errors import ConfigError
+from elegant_mj.errors import ArgumentError, ConfigError
 from elegant_mj.sim.calibration import Calibration, calibrate
 
 LOAD_OPTIONS = ("config", "preset", "overrides", "calibration", "reward", "flat_observation",
@@ -22,29 +24,40 @@ LOAD_OPTIONS = ("config", "preset", "overrides", "calibration", "reward", "flat_
 
 def resolve_config(obstacle_scale: float | None, seed: int | None,
                    options: Mapping[str, Any]) -> Config:
-    """The configuration the options describe (the caller's `config` is copied, never changed)."""
+    """The configuration the options describe (the caller's `config` is copied, never changed).
+    Every error is an ArgumentError; one from the configuration (an override, a value out of
+    its range) names the configuration key."""
+    try:
+        return _resolve_config(obstacle_scale, seed, options)
+    except ArgumentError:
+        raise
+    except ConfigError as exc:
+        given = " (set by obstacle_scale)" if obstacle_scale is not None and \
+            "trial.scale" in str(exc) else ""
+        raise ArgumentError(f"{exc}{given}") from None
+
+
+def _resolve_config(obstacle_scale: float | None, seed: int | None,
+                    options: Mapping[str, Any]) -> Config:
     cfg = options.get("config")
     preset = options.get("preset")
     overrides = options.get("overrides") or []
     if cfg is not None and preset is not None:
-        raise ConfigError("give either config or preset, not both")
+        raise ArgumentError("give either config or preset, not both")
     if cfg is not None and not isinstance(cfg, Config):
-        raise ConfigError(f"config must be an elegant_mj.config.Config, got {type(cfg).__name__}")
+        raise ArgumentError(f"config must be an elegant_mj.config.Config, got "
+                            f"{type(cfg).__name__}")
     if isinstance(overrides, str) or not all(isinstance(o, str) for o in overrides):
-        raise ConfigError("overrides must be a list of 'key=value' strings")
+        raise ArgumentError("overrides must be a list of 'key=value' strings")
     if cfg is None:
         cfg = resolve(preset or "default", None, list(overrides))
     else:
         cfg = copy.deepcopy(cfg)
         apply_overrides(cfg, list(overrides))
     if obstacle_scale is not None:
-        if isinstance(obstacle_scale, bool) or not isinstance(obstacle_scale, int | float):
-            raise ConfigError(f"obstacle_scale must be a number, got {obstacle_scale!r}")
-        cfg.trial.scale = float(obstacle_scale)
+        cfg.trial.scale = real("obstacle_scale", obstacle_scale)
     if seed is not None:
-        if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
-            raise ConfigError(f"seed must be an integer >= 0, got {seed!r}")
-        cfg.run.seed = int(seed)
+        cfg.run.seed = integer("seed", seed)
     apply_reward(cfg, options.get("reward"))
     if cfg.world.kind != "physical":
         raise ConfigError(f"the dm_control and Gymnasium environments run the physical world "
@@ -52,21 +65,37 @@ def resolve_config(obstacle_scale: float | None, seed: int | None,
     return validate(cfg)
 
 
+def real(name: str, value: Any) -> float:
+    """`value` as a finite float: Python and numpy numbers alike, never a bool."""
+    if isinstance(value, bool | np.bool_) or not isinstance(value, numbers.Real):
+        raise ArgumentError(f"{name} must be a number, got {value!r}")
+    v = float(value)
+    if not math.isfinite(v):
+        raise ArgumentError(f"{name} must be finite, got {value!r}")
+    return v
+
+
+def integer(name: str, value: Any, minimum: int = 0) -> int:
+    """`value` as an int >= minimum: Python and numpy integers alike, never a bool."""
+    if isinstance(value, bool | np.bool_) or not isinstance(value, numbers.Integral) or \
+            value < minimum:
+        raise ArgumentError(f"{name} must be an integer >= {minimum}, got {value!r}")
+    return int(value)
+
+
 def apply_reward(cfg: Config, reward: Any) -> None:
     """`reward={"touch": 0.5, ...}`: weights of REWARD_TERMS, written to cfg.env.reward_*."""
     if reward is None:
         return
     if not isinstance(reward, Mapping):
-        raise ConfigError(f"reward must be a mapping of term to weight, got "
+        raise ArgumentError(f"reward must be a mapping of term to weight, got "
                           f"{type(reward).__name__}")
     bad = sorted(set(reward) - set(REWARD_TERMS))
     if bad:
-        raise ConfigError(f"unknown reward term(s) {', '.join(map(str, bad))} "
+        raise ArgumentError(f"unknown reward term(s) {', '.join(map(str, bad))} "
                           f"(known: {', '.join(REWARD_TERMS)})")
     for name, value in reward.items():
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise ConfigError(f"reward weight {name} must be a number, got {value!r}")
-        setattr(cfg.env, f"reward_{name}", float(value))
+        setattr(cfg.env, f"reward_{name}", real(f"reward weight {name}", value))
 
 
 def calibration_for(cfg: Config, cal: Any) -> Calibration:
@@ -74,9 +103,9 @@ def calibration_for(cfg: Config, cal: Any) -> Calibration:
     if cal is None:
         return calibrate(cfg)
     if not isinstance(cal, Calibration):
-        raise ConfigError(f"calibration must be a Calibration, got {type(cal).__name__}")
+        raise ArgumentError(f"calibration must be a Calibration, got {type(cal).__name__}")
     if cal.key != physics_key(cfg):
-        raise ConfigError("the calibration was made for a different configuration "
+        raise ArgumentError("the calibration was made for a different configuration "
                           f"(key {cal.key}, this configuration's is {physics_key(cfg)})")
     return cal
 
@@ -85,9 +114,10 @@ def check_random(value: Any) -> Any:
     """None, an integer seed >= 0 or a `numpy.random.RandomState` (dm_control's convention)."""
     if value is None or isinstance(value, np.random.RandomState):
         return value
-    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 0:
-        raise ConfigError(f"random must be an integer >= 0 or a numpy RandomState, got "
-                          f"{value!r}")
+    if isinstance(value, bool | np.bool_) or not isinstance(value, numbers.Integral) or \
+            value < 0:
+        raise ArgumentError(f"random must be an integer >= 0 or a numpy RandomState, got "
+                            f"{value!r}")
     return int(value)
 
 
@@ -111,30 +141,28 @@ def load(obstacle_scale: float | None = None, seed: int | None = None,
           each episode's d0 instead of the batch runner's sequence.
 
     Raises:
-      ConfigError: for an unknown option or a bad value.
+      ArgumentError (a ValueError and TypeError): for an unknown option or a bad value.
     """
     unknown = sorted(set(options) - set(LOAD_OPTIONS))
     if unknown:
-        raise ConfigError(f"unknown option(s) {', '.join(unknown)} for elegant_mj.env.load "
+        raise ArgumentError(f"unknown option(s) {', '.join(unknown)} for elegant_mj.env.load "
                           f"(known: obstacle_scale, seed, {', '.join(LOAD_OPTIONS)})")
     task_kwargs = options.get("task_kwargs") or {}
     if not isinstance(task_kwargs, Mapping) or set(task_kwargs) - {"random"}:
-        raise ConfigError("task_kwargs takes only {'random': seed or RandomState}")
+        raise ArgumentError("task_kwargs takes only {'random': seed or RandomState}")
     if "random" in task_kwargs and options.get("random") is not None:
-        raise ConfigError("give random either directly or in task_kwargs, not both")
+        raise ArgumentError("give random either directly or in task_kwargs, not both")
     random = check_random(task_kwargs.get("random", options.get("random")))
     cfg = resolve_config(obstacle_scale, seed, options)
     cal = calibration_for(cfg, options.get("calibration"))
-    first = options.get("first_episode", 0)
-    if isinstance(first, bool) or not isinstance(first, int | np.integer) or first < 0:
-        raise ConfigError(f"first_episode must be an integer >= 0, got {first!r}")
+    first = integer("first_episode", options.get("first_episode", 0))
     flat = options.get("flat_observation", False)
-    if not isinstance(flat, bool):
-        raise ConfigError(f"flat_observation must be true or false, got {flat!r}")
+    if not isinstance(flat, bool | np.bool_):
+        raise ArgumentError(f"flat_observation must be true or false, got {flat!r}")
     physics = ElegantPhysics.build(cfg, stride_m=cal.stride_m)
     task = ElegantSteppingTask(cfg, cal, seed=cfg.run.seed, first_episode=int(first),
                                random=random)
     # The task ends every episode (clear, fail, fall or timeout), so no time limit; the
     # controller acts every physics step, as in the batch runner.
     return control.Environment(physics, task, time_limit=float("inf"), n_sub_steps=1,
-                               flat_observation=flat, legacy_step=False)
+                               flat_observation=bool(flat), legacy_step=False)

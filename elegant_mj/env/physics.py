@@ -3,6 +3,7 @@ observations' physical bounds, and pickling that keeps the index maps."""
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -14,8 +15,11 @@ from elegant_mj.sim.physics import LegPhysics
 
 OBSERVATION_KEYS = ("range", "foot_height", "hip_angle", "hip_velocity", "flex", "foot_down",
                     "obstacle_force", "reflex")
-HIP_LIMIT_MARGIN = 0.1
-"""rad beyond the hip's joint range that the bound allows: MuJoCo's joint limit is soft."""
+HIP_ANGLE_RANGE = math.pi / 2
+"""rad: the hip-angle reading saturates at +-pi/2 (thigh horizontal), an encoder's stated
+range. The joint range [0, 1.3] is a soft limit that q passes when the muscle drives the hip
+into it at speed (1.47 rad under Lift 20 at scale 1.5), so it cannot be the bound; nothing
+short of a horizontal thigh is a physical stop."""
 HEIGHT_MARGIN_M = 1e-3
 """m beyond the leg's reach that the foot-height bound allows (rounding, contact softness)."""
 HIP_VELOCITY_RANGE = 100.0
@@ -24,7 +28,7 @@ policies of docs/ENV.md stay below about 20 rad/s, so the clip is never reached 
 OBSTACLE_FORCE_RANGE = 1000.0
 """N: the obstacle-force reading saturates here (a load cell's range); steady contact is below
 10 N."""
-SENSOR_RANGES = (HIP_VELOCITY_RANGE, OBSTACLE_FORCE_RANGE)
+SENSOR_RANGES = (HIP_ANGLE_RANGE, HIP_VELOCITY_RANGE, OBSTACLE_FORCE_RANGE)
 
 
 class ElegantPhysics(LegPhysics):
@@ -84,9 +88,9 @@ class ElegantPhysics(LegPhysics):
 
         range: -1 (nothing in sight) to the farthest start plus one stride; foot height: the
         hip's height over the belt -/+ the leg's reach (hip to foot site, leg straight);
-        hip angle: the joint range -/+ HIP_LIMIT_MARGIN; flex: the activation range; stance
-        and reflex: their codes; hip velocity and obstacle force: their sensor ranges (the
-        readings saturate there; the physics has no bound of its own).
+        flex: the activation range; stance and reflex: their codes; hip angle, hip velocity
+        and obstacle force: their sensor ranges (the readings saturate there; the physics
+        has no bound of its own: the joint limit is soft).
         """
         if self._bounds is not None:
             return self._bounds[0].copy(), self._bounds[1].copy()
@@ -102,13 +106,10 @@ class ElegantPhysics(LegPhysics):
         # stays within the leg's reach of the hip's height whatever the joints do.
         reach = float(np.linalg.norm(hip - foot))
         hip_z = float(hip[2])
-        q_lo, q_hi = (float(x) for x in m.jnt_range[m.joint("hip").id])
         act_lo, act_hi = (float(x) for x in m.actuator_actrange[self.muscle_id])
         far_m = (self.cfg.trial.d0_max + 1.0) * self.stride_m
-        v, f = SENSOR_RANGES
-        low = np.array([-1.0, hip_z - reach - HEIGHT_MARGIN_M, q_lo - HIP_LIMIT_MARGIN, -v,
-                        act_lo, 0.0, 0.0, 0.0])
-        high = np.array([far_m, hip_z + reach + HEIGHT_MARGIN_M, q_hi + HIP_LIMIT_MARGIN, v,
-                         act_hi, 1.0, f, 2.0])
+        q, v, f = SENSOR_RANGES
+        low = np.array([-1.0, hip_z - reach - HEIGHT_MARGIN_M, -q, -v, act_lo, 0.0, 0.0, 0.0])
+        high = np.array([far_m, hip_z + reach + HEIGHT_MARGIN_M, q, v, act_hi, 1.0, f, 2.0])
         self._bounds = (low, high)
         return low.copy(), high.copy()

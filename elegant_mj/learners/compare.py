@@ -18,6 +18,7 @@ from tqdm import tqdm
 
 from elegant_mj.config import Config, save_toml, to_dict
 from elegant_mj.errors import ConfigError
+from elegant_mj.files import write_text_atomic
 from elegant_mj.learners.bln import OnTrial, run_bln
 from elegant_mj.learners.cmaes import run_cmaes
 from elegant_mj.learners.criterion import criterion
@@ -75,19 +76,15 @@ def run_compare(cfg: Config, learners: Sequence[str], seeds: int, budget: int, o
     out.mkdir(parents=True, exist_ok=True)
     (out / "results").mkdir(exist_ok=True)
     save_toml(cfg, out / "config.toml")
-    (out / "compare.json").write_text(json.dumps({"settings": settings, "config": to_dict(cfg)},
-                                                 indent=1), encoding="utf-8")
+    write_text_atomic(out / "compare.json", json.dumps(
+        {"settings": settings, "config": to_dict(cfg)}, indent=1))
     cal = calibrate(cfg)
     results = []
     for name in learners:
         for seed in range(seeds):
             path = out / "results" / f"{name}-seed{seed}.json"
             if path.exists():
-                try:
-                    results.append(json.loads(path.read_text(encoding="utf-8")))
-                except (OSError, ValueError) as exc:
-                    raise ConfigError(f"{path} is not a readable result ({exc}); delete it "
-                                      "to run that learner and seed again") from None
+                results.append(read_result(path, name, seed, budget))
                 continue
             results.append(_run_one(cfg, cal, name, seed, budget, path, progress))
     return results
@@ -113,7 +110,39 @@ def _run_one(cfg: Config, cal: Calibration, name: str, seed: int, budget: int, p
     c = criterion(errors, cfg.compare.window, cfg.compare.max_error_rate)
     rec = {"learner": name, "seed": seed, "budget_trials": budget, "trials_run": len(errors),
            "wall_s": round(wall, 3), **c.to_dict(), "errors": [int(e) for e in errors]}
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text(json.dumps(rec), encoding="utf-8")
-    tmp.replace(path)  # a run killed before this line leaves no half-written result
+    write_text_atomic(path, json.dumps(rec))  # a kill before this leaves no half a result
+    return rec
+
+
+_RESULT_KEYS: dict[str, tuple[type, ...]] = {
+    "learner": (str,), "seed": (int,), "budget_trials": (int,), "trials_run": (int,),
+    "wall_s": (int, float), "trials": (int, type(None)), "errors_on_the_way": (int,),
+    "errors_total": (int,), "errors": (list,)}
+"""What the report reads of each per-seed result, and the JSON types it must have."""
+
+
+def read_result(path: Path, name: str, seed: int, budget: int) -> dict[str, Any]:
+    """One finished run's result, checked, so that a damaged file is named in one line
+    before the report would trip over it."""
+    def bad(why: str) -> ConfigError:
+        return ConfigError(f"{path} is not a result of this comparison ({why}); delete it to "
+                           f"run {name} seed {seed} again")
+
+    try:
+        rec = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError, RecursionError) as exc:
+        raise bad(f"unreadable: {str(exc)[:80]}") from None
+    if not isinstance(rec, dict):
+        raise bad(f"a JSON {type(rec).__name__}, expected an object")
+    for key, types in _RESULT_KEYS.items():
+        v = rec.get(key, ...)
+        if v is ... or not isinstance(v, types) or (isinstance(v, bool) and bool not in types):
+            raise bad(f"{key!r} is missing or not {' or '.join(t.__name__ for t in types)}")
+    if rec["learner"] != name or rec["seed"] != seed or rec["budget_trials"] != budget:
+        raise bad(f"it is {rec['learner']} seed {rec['seed']} with {rec['budget_trials']} "
+                  f"trials")
+    if len(rec["errors"]) != rec["trials_run"] or not all(
+            isinstance(e, int) and not isinstance(e, bool) and e in (0, 1)
+            for e in rec["errors"]):
+        raise bad("'errors' is not one 0/1 per trial run")
     return rec

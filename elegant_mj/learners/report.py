@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 
 from elegant_mj.config import Config
+from elegant_mj.files import save_figure, write_text_atomic
 from elegant_mj.learners.criterion import window_rates
 
 
@@ -37,7 +38,7 @@ def write_figure(results: Sequence[dict[str, Any]], cfg: Config, path: Path) -> 
     ax.set_title(f"Learners on the same task (scale {cfg.trial.scale:g})")
     ax.legend()
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    save_figure(fig, path, dpi=120)
     plt.close(fig)
 
 
@@ -66,6 +67,6 @@ def report_section(results: Sequence[dict[str, Any]], cfg: Config, figure: str) 
 def write_report(results: Sequence[dict[str, Any]], cfg: Config, out: Path) -> Path:
     write_figure(results, cfg, out / "curves.png")
     path = out / "REPORT.md"
-    path.write_text("# Comparison of learners\n\n" + report_section(results, cfg, "curves.png"),
-                    encoding="utf-8")
+    write_text_atomic(path, "# Comparison of learners\n\n"
+                      + report_section(results, cfg, "curves.png"))
     return path

@@ -19,6 +19,7 @@ from elegant_mj.logs.messages import REFLEX_TEXT
 from elegant_mj.logs.read import (
     READ_ERRORS,
     RECORD_LIMIT,
+    BoundedFile,
     Scan,
     check_file,
     scan_messages,
@@ -71,8 +72,8 @@ class _Collector:
         try:
             msg = json.loads(data)
             k = int(msg["trial"])
-        except (ValueError, KeyError, TypeError):
-            return
+        except (ValueError, KeyError, TypeError, OverflowError, RecursionError):
+            return  # not one of this project's markers (another program's /trial topic)
         rec = self.trials.setdefault(k, {"trial": k, "start_ns": None, "end_ns": None})
         if msg.get("event") == "start":
             rec["start_ns"] = log_time
@@ -108,11 +109,17 @@ class _Collector:
 def _info_indexed(p: Path) -> LogInfo | None:
     """`info` of a complete file from its summary and indexes; None if it has none usable."""
     col = _Collector()
-    with open(p, "rb") as fh:
+    with open(p, "rb") as raw:
+        fh = BoundedFile(raw)
         try:
-            reader = SeekingReader(fh, record_size_limit=RECORD_LIMIT)
+            reader = SeekingReader(fh, record_size_limit=RECORD_LIMIT)  # type: ignore[arg-type]
             summary = reader.get_summary()
             if summary is None or summary.statistics is None:
+                return None
+            if any(c.compression or c.uncompressed_size > RECORD_LIMIT
+                   for c in summary.chunk_indexes):
+                # The library would decompress these to whatever size they declare; the
+                # streaming read checks each chunk first.
                 return None
             header = reader.get_header()
             for _, channel, msg in reader.iter_messages(topics=list(INFO_TOPICS)):

@@ -8,20 +8,57 @@ import struct
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any, BinaryIO
 
 import zstandard
 from mcap.exceptions import McapError
-from mcap.records import Attachment, Channel, Footer, Header, Message, Metadata, Schema
-from mcap.stream_reader import StreamReader
+from mcap.records import (
+    Attachment,
+    Channel,
+    Chunk,
+    Footer,
+    Header,
+    Message,
+    Metadata,
+    Schema,
+)
+from mcap.stream_reader import StreamReader, breakup_chunk
 
 from elegant_mj.errors import ElegantError
 
 MAGIC = b"\x89MCAP0\r\n"
-RECORD_LIMIT = 1 << 30
-"""Largest record read: a corrupt length must not allocate gigabytes."""
+RECORD_LIMIT = 256 << 20
+"""Largest record, field or decompressed chunk read (bytes): a corrupt or foreign length must
+not allocate gigabytes. This project's chunks are about 1 MB."""
 READ_ERRORS = (McapError, ValueError, struct.error, EOFError, KeyError, IndexError,
-               zstandard.ZstdError, RuntimeError, MemoryError)
+               zstandard.ZstdError, RuntimeError, MemoryError, OverflowError)
 """What the mcap reader raises on a damaged or truncated record."""
+
+
+class BoundedFile:
+    """A binary file whose reads never allocate more than it has left, nor more than
+    RECORD_LIMIT: the mcap reader reads whatever length a record declares (a 2.6 kB file
+    that declares a 2**60-byte field), and skips unknown records with no end in sight (a
+    sparse file's holes read as records of opcode 0 and length 0, a billion of them). A
+    zero opcode, which MCAP reserves and no writer emits, stops the read as damage."""
+
+    def __init__(self, fh: BinaryIO) -> None:
+        self._fh = fh
+        self._size = os.fstat(fh.fileno()).st_size
+
+    def read(self, n: int | None = -1) -> bytes:
+        left = max(0, self._size - self._fh.tell())
+        want = left if n is None or n < 0 else min(n, left)
+        if want > RECORD_LIMIT:
+            raise McapError(f"a record declares {want} bytes, more than the {RECORD_LIMIT} "
+                            f"this reader takes")
+        data = self._fh.read(want)
+        if n == 1 and data == b"\x00":
+            raise McapError("record opcode 0 (a zero-filled or sparse region, not MCAP)")
+        return data
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._fh, name)
 
 
 class LogFileError(ElegantError):
@@ -75,8 +112,10 @@ def scan_messages(path: str | Path, scan: Scan) -> Iterator[Message]:
     """Messages in file order, reading until the footer or the first damaged record (a file cut
     short by a kill, or corrupt). Everything else found is put in `scan`."""
     p = check_file(path)
-    with open(p, "rb") as fh:
-        records = StreamReader(fh, validate_crcs=True, record_size_limit=RECORD_LIMIT).records
+    with open(p, "rb") as raw:
+        fh = BoundedFile(raw)
+        records = _records(StreamReader(fh, validate_crcs=True, emit_chunks=True,  # type: ignore[arg-type]
+                                        record_size_limit=RECORD_LIMIT).records)
         while True:
             try:
                 rec = next(records)
@@ -108,3 +147,29 @@ def _reason(exc: BaseException, size: int, good: int) -> str:
                 f"(not closed: killed?)")
     text = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
     return f"damaged or cut-off record after byte {good} of {size}: {text}"
+
+
+def _records(records: Iterator[Any]) -> Iterator[Any]:
+    """The records, each chunk's opened here after its declared sizes are checked: the mcap
+    library decompresses a zstd chunk to the size its frame declares, whatever that is."""
+    for rec in records:
+        if isinstance(rec, Chunk):
+            yield from breakup_chunk(_checked_chunk(rec), validate_crc=True)
+        else:
+            yield rec
+
+
+def _checked_chunk(chunk: Chunk) -> Chunk:
+    size = chunk.uncompressed_size
+    if size > RECORD_LIMIT:
+        raise McapError(f"a chunk declares {size} bytes uncompressed, more than the "
+                        f"{RECORD_LIMIT} this reader takes")
+    if chunk.compression == "zstd":
+        declared = zstandard.frame_content_size(chunk.data)
+        if declared > size:
+            raise McapError(f"a zstd chunk's frame declares {declared} bytes, its chunk "
+                            f"{size}")
+    elif chunk.compression not in ("", "zstd"):
+        raise McapError(f"chunk compression {chunk.compression!r} is not read here "
+                        f"(zstd or none)")
+    return chunk

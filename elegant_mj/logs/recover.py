@@ -9,13 +9,13 @@ end, so a failed recover leaves no file behind and IN is never touched.
 
 from __future__ import annotations
 
-import os
 import sys
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 from mcap.writer import CompressionType, Writer
 
+from elegant_mj.files import write_atomic
 from elegant_mj.logs.info import info
 from elegant_mj.logs.read import LogFileError, Scan, check_file, scan_messages
 
@@ -74,30 +74,23 @@ def recover(inp: str | Path, out: str | Path, quiet: bool = False) -> dict[str, 
     dst = Path(out)
     _check_output(src, dst)
     scan = Scan()
-    tmp = dst.with_name(dst.name + ".partial")
+    header = _peek_header(src)
+
+    def write(fh: IO[bytes]) -> None:
+        writer = Writer(fh, compression=CompressionType.ZSTD)
+        writer.start(profile=header[0], library=header[1])
+        _copy(src, writer, scan)
+        if scan.header is None:
+            raise LogFileError(f"{src} has no readable MCAP header; nothing to recover")
+        writer.add_metadata("recovery", {
+            "source": str(src), "source_complete": str(scan.footer).lower(),
+            "stopped": scan.stopped or "", "readable_bytes": str(scan.good_bytes)})
+        writer.finish()
+
     try:
-        fh = open(tmp, "wb")
+        write_atomic(dst, write, hold_signals=False)  # a failure leaves no half a file
     except OSError as exc:
         raise LogFileError(f"cannot write {dst}: {exc.strerror or exc}") from None
-    try:
-        with fh:
-            header = _peek_header(src)
-            writer = Writer(fh, compression=CompressionType.ZSTD)
-            writer.start(profile=header[0], library=header[1])
-            _copy(src, writer, scan)
-            if scan.header is None:
-                raise LogFileError(f"{src} has no readable MCAP header; nothing to recover")
-            writer.add_metadata("recovery", {
-                "source": str(src), "source_complete": str(scan.footer).lower(),
-                "stopped": scan.stopped or "", "readable_bytes": str(scan.good_bytes)})
-            writer.finish()
-        os.replace(tmp, dst)
-    except OSError as exc:
-        tmp.unlink(missing_ok=True)
-        raise LogFileError(f"cannot write {dst}: {exc.strerror or exc}") from None
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
     li = info(dst)
     done = sum(1 for t in li.trials if t["end_ns"] is not None)
     result = {"messages": li.messages, "trials": len(li.trials), "complete_trials": done,

@@ -11,13 +11,13 @@ loop is deterministic, and each rebuilt trial is checked against its trials.json
 from __future__ import annotations
 
 import json
-import os
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from elegant_mj.files import move, remove
 from elegant_mj.logs.messages import weights_from_message
 from elegant_mj.logs.read import MAGIC, READ_ERRORS, LogFileError, Scan, scan_messages
 
@@ -28,10 +28,10 @@ def set_aside_previous(path: Path) -> Path | None:
     prev = path.with_name(path.name + ".prev")
     if prev.exists():
         # A resume was interrupted while copying: `prev` is still the whole old log.
-        path.unlink(missing_ok=True)
+        remove(path)
         return prev
     if path.exists() and path.stat().st_size > len(MAGIC):
-        os.replace(path, prev)
+        move(path, prev)
         return prev
     return None
 

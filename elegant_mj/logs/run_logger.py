@@ -35,10 +35,9 @@ from mcap_protobuf.schema import build_file_descriptor_set
 
 import foxglove
 from elegant_mj.config import Config
-from elegant_mj.files import signals_held
+from elegant_mj.files import remove, signals_held
 from elegant_mj.logs import metadata as meta
 from elegant_mj.logs import resume as R
-from elegant_mj.logs import signals as sig
 from elegant_mj.logs.encode import FrameEncoder
 from elegant_mj.logs.messages import (
     CONTROLLER_FIELDS,
@@ -53,6 +52,7 @@ from elegant_mj.logs.messages import (
 )
 from elegant_mj.logs.read import LogFileError
 from elegant_mj.logs.scene import LegGeometry, SceneStates, changes, scene_keys
+from elegant_mj.logs.sdk_errors import WriteFailures
 from elegant_mj.sim import kernel as K
 from elegant_mj.sim.world import step_s
 
@@ -101,8 +101,7 @@ class McapRunLogger:
     def __init__(self, path: str | Path, cfg: Config, *, log_every: int | None = None,
                  geometry: LegGeometry | None = None, calibration: Any = None,
                  seed: int | None = None, source: str = "learn", gap_s: float = GAP_S,
-                 chunk_size: int = CHUNK_SIZE, resume: bool = True,
-                 install_sigterm: bool = True) -> None:
+                 chunk_size: int = CHUNK_SIZE, resume: bool = True) -> None:
         self.path = Path(path)
         self.cfg = cfg
         self.log_every = log_every_for(cfg) if log_every is None else int(log_every)
@@ -131,6 +130,7 @@ class McapRunLogger:
         # lz4 and 5.8 us with zstd, against the 42 us the closed loop spends on a 50 Hz frame
         # (docs/FOXGLOVE.md, Cost). `log recover` writes a zstd copy, about 4 times smaller.
         opts = MCAPWriteOptions(compression=None, chunk_size=chunk_size, compression_threads=0)
+        self._failures = WriteFailures(self.path).install()
         try:
             self._w = foxglove.open_mcap(self.path, allow_overwrite=True, context=self._ctx,
                                          writer_options=opts)
@@ -146,7 +146,6 @@ class McapRunLogger:
         self._last_weights: np.ndarray | None = None
         self._trials: dict[int, tuple[int, int, str]] = {}
         self._closed = False
-        self._old_sigterm = sig.install_sigterm() if install_sigterm else None
         atexit.register(self.close)
 
     # -- setup ----------------------------------------------------------------------------------
@@ -217,7 +216,7 @@ class McapRunLogger:
             self._w.flush()
         if last:
             self._next_ns = self._start_after(last)
-        prev.unlink(missing_ok=True)
+        remove(prev)
 
     def _note_copied(self, msg: dict[str, Any], log_time: int) -> None:
         k = int(msg["trial"])
@@ -313,8 +312,13 @@ class McapRunLogger:
         after.sort(key=lambda m: m[0])  # stable: same-time messages keep their order
         # Ctrl-C waits the few ms until the trial is in the file: all of it or none.
         with signals_held():
-            self._write(before, rows, frame_ns, after)
-            self._w.flush()
+            try:
+                self._write(before, rows, frame_ns, after)
+                self._w.flush()
+            except RuntimeError:  # the SDK's refusal after a failed write: report the cause
+                self._failures.check()
+                raise
+        self._failures.check()
         self._errors = errors
         if changed:
             self._last_weights = w
@@ -381,9 +385,13 @@ class McapRunLogger:
                     str(k): f"{s / 1e9:.3f} {e / 1e9:.3f} {o}"
                     for k, (s, e, o) in sorted(self._trials.items())})
             with signals_held():
-                self._w.close()
+                try:
+                    self._w.close()
+                except RuntimeError:
+                    if self._failures.first is None:
+                        raise  # a failed write was reported already; the file is recoverable
         finally:
-            sig.restore_sigterm(self._old_sigterm)
+            self._failures.remove()
 
     def __enter__(self) -> McapRunLogger:
         return self

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -19,7 +20,8 @@ import numpy as np
 
 from elegant_mj.config import Config, physics_key
 from elegant_mj.controllers import StepperParams
-from elegant_mj.errors import SimulationError
+from elegant_mj.errors import SimulationError, warn_once
+from elegant_mj.files import write_text_atomic
 from elegant_mj.sim import kernel as K
 from elegant_mj.sim.literals import world_config
 from elegant_mj.sim.params import stepper_params
@@ -129,16 +131,54 @@ def measure_stride(cfg: Config, amp: float) -> tuple[float, float]:
     return float(travel.mean()), float(travel.std())
 
 
+def cached(path: Path, key: str) -> Calibration | None:
+    """The cache entry at `path` if it is whole and of this key: every field there, of its
+    type, finite (a positive stride), and nothing else; None without one. A corrupt entry
+    (truncated, foreign bytes, a NaN, a string for a number) says so in one warning line and
+    is recomputed: used, it gave other trials or a "diverging" run that blamed the physics."""
+    if not path.exists():
+        return None
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+        why = _invalid(data, key)
+    except (OSError, ValueError, RecursionError) as exc:
+        why = f"unreadable: {type(exc).__name__}"
+    if why is None:
+        return Calibration(**data)
+    warn_once("calibration-cache", f"calibration cache entry {path} is corrupt ({why}); "
+                                   f"recomputing it")
+    return None
+
+
+def _invalid(data: object, key: str) -> str | None:
+    if not isinstance(data, dict):
+        return f"a JSON {type(data).__name__}, expected an object"
+    fields = {f.name: f for f in dataclasses.fields(Calibration)}
+    if set(data) != set(fields):
+        return f"fields {sorted(set(data) ^ set(fields))} missing or unknown"
+    if data["key"] != key:
+        return "made for another configuration"
+    for name, v in data.items():
+        if name == "key":
+            continue
+        if name == "notes":
+            if not isinstance(v, list) or not all(isinstance(n, str) for n in v):
+                return "notes is not a list of strings"
+        elif isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+            return f"{name} is {v!r}, not a finite number"
+    if data["stride_m"] <= 0.0:
+        return f"stride_m is {data['stride_m']!r}, not positive"
+    return None
+
+
 def calibrate(cfg: Config, use_cache: bool = True) -> Calibration:
     cfg = world_config(cfg)  # the kinematic world calibrates the readings it runs
     key = physics_key(cfg)
     path = cache_dir() / f"calibration-{key}.json"
-    if use_cache and path.exists():
-        try:
-            data = json.loads(path.read_text())
-            return Calibration(**data)
-        except (ValueError, TypeError):
-            pass  # a corrupt cache entry is recomputed
+    if use_cache:
+        hit = cached(path, key)
+        if hit is not None:
+            return hit
     c = cfg.controller
     notes: list[str] = []
     swing = _Swing(cfg, c.bl_max)
@@ -157,9 +197,7 @@ def calibrate(cfg: Config, use_cache: bool = True) -> Calibration:
     if use_cache:
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
-            tmp = path.with_suffix(f".tmp{os.getpid()}")
-            tmp.write_text(json.dumps(cal.to_dict(), indent=2))
-            os.replace(tmp, path)
+            write_text_atomic(path, json.dumps(cal.to_dict(), indent=2))
         except OSError:
             pass  # caching is an optimisation only
     return cal

@@ -16,6 +16,7 @@ import mujoco
 import numpy as np
 
 from elegant_mj.config import Config
+from elegant_mj.files import write_text_atomic
 from elegant_mj.models import models_dir
 
 MODELS_DIR = models_dir()
@@ -155,8 +156,13 @@ def build_model(cfg: Config, obstacles: list[Obstacle] | None = None,
     return build_spec(cfg, obstacles, belt_end_m).compile()
 
 
-def export_xml(cfg: Config, path: str | Path, obstacles: list[Obstacle] | None = None) -> None:
-    """Write the compiled scene as one standalone MJCF file."""
+def scene_xml(cfg: Config, obstacles: list[Obstacle] | None = None) -> str:
+    """The compiled scene as one standalone MJCF document."""
     spec = build_spec(cfg, obstacles)
     spec.compile()
-    Path(path).write_text(spec.to_xml(), encoding="utf-8")
+    return spec.to_xml()
+
+
+def export_xml(cfg: Config, path: str | Path, obstacles: list[Obstacle] | None = None) -> None:
+    """Write the compiled scene as one standalone MJCF file."""
+    write_text_atomic(path, scene_xml(cfg, obstacles))

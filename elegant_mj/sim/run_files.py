@@ -19,7 +19,7 @@ import numpy as np
 from elegant_mj.config import Config, load_toml
 from elegant_mj.config.compare import describe, differences
 from elegant_mj.errors import ElegantError, ResumeError, RunFileError, WeightsError
-from elegant_mj.files import write_atomic
+from elegant_mj.files import save_npy, save_npz
 
 RUN_FILES = ("trials.jsonl", "weights.npy", "checkpoint.npz", "summary.json")
 """The files that make a run directory's result (what a fresh start must clear)."""
@@ -83,12 +83,11 @@ def _why(exc: BaseException) -> str:
 
 
 def save_weights(path: Path, w: np.ndarray) -> None:
-    write_atomic(path, lambda fh: np.save(fh, w), suffix=".tmp.npy")
+    save_npy(path, w)
 
 
 def save_checkpoint(path: Path, w: np.ndarray, trials: int) -> None:
-    write_atomic(path, lambda fh: np.savez(fh, weights=w, trials=np.int64(trials)),
-                 suffix=".tmp.npz")
+    save_npz(path, weights=w, trials=np.int64(trials))
 
 
 def load_checkpoint(path: Path, n_cells: int) -> tuple[np.ndarray, int] | None:

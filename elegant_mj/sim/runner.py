@@ -19,7 +19,6 @@ the last checkpoint is dropped and its trial re-run; it comes out the same).
 from __future__ import annotations
 
 import json
-import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -29,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from elegant_mj.config import Config, save_toml
-from elegant_mj.files import signals_held, write_text_atomic
+from elegant_mj.files import open_append, signals_held, truncate, write_text_atomic
 from elegant_mj.sim.calibration import Calibration, calibrate, params_for
 from elegant_mj.sim.run_files import (
     RUN_FILES,
@@ -120,9 +119,9 @@ def learn(cfg: Config, out: str | Path | None = None, weights: np.ndarray | None
         # Keep the checked prefix: drop a torn line, or one written after the last checkpoint.
         if trials_path.exists():
             if trials_path.stat().st_size > state.keep_bytes:
-                os.truncate(trials_path, state.keep_bytes)
+                truncate(trials_path, state.keep_bytes)
         else:
-            trials_path.touch()
+            write_text_atomic(trials_path, "")
     runner = make_runner(cfg, params_for(cfg, cal), weights=weights, seed=cfg.run.seed,
                          log_every=log_every)
     start = len(records)
@@ -143,7 +142,7 @@ def learn(cfg: Config, out: str | Path | None = None, weights: np.ndarray | None
 
         bar = tqdm(total=cfg.run.trials, initial=start, unit="trial", desc="learn",
                    dynamic_ncols=True)
-    fh = open(out_dir / "trials.jsonl", "a", encoding="utf-8") if out_dir else None
+    fh = open_append(out_dir / "trials.jsonl") if out_dir else None
     try:
         for i in range(start, cfg.run.trials):
             d0 = d0_for_trial(cfg, cfg.run.seed, i)

@@ -18,6 +18,7 @@ import numpy as np
 
 from elegant_mj.config import Config, set_value, to_dict
 from elegant_mj.errors import ConfigError
+from elegant_mj.files import write_text_atomic
 
 CRITERION_WINDOW = 50
 CRITERION_RATE = 0.05
@@ -73,12 +74,10 @@ def run_study_unit(spec: dict[str, Any]) -> dict[str, Any]:
         runner.stepper.trials_started = i
         res = runner.run(d0_for_trial(cfg, seed, i))
         lines.append(json.dumps(res.record(i + 1)))
-    (out / "post.jsonl").write_text("\n".join(lines) + "\n")
+    write_text_atomic(out / "post.jsonl", "\n".join(lines) + "\n")
     result.update(post_trials=spec["post_trials"], post_changes=post)
     timing = result.pop("timing", None)  # differs from run to run: not in unit.json
-    tmp = out / "unit.json.tmp"
-    tmp.write_text(json.dumps(result, indent=2))
-    tmp.replace(out / "unit.json")
+    write_text_atomic(out / "unit.json", json.dumps(result, indent=2))
     if timing is not None:
         result["timing"] = timing
     return result
@@ -205,9 +204,7 @@ def save_config(cfg: Config, out: Path) -> None:
 
 
 def write_results(out: Path, results: dict[str, Any]) -> None:
-    tmp = out / "results.json.tmp"
-    tmp.write_text(json.dumps(results, indent=2) + "\n")
-    tmp.replace(out / "results.json")
+    write_text_atomic(out / "results.json", json.dumps(results, indent=2) + "\n")
 
 
 def config_dict(cfg: Config) -> dict[str, Any]:

@@ -26,6 +26,7 @@ from elegant_mj.experiments import report as R
 from elegant_mj.experiments.studies import common as U
 
 from elegant_mj.config import Config
+from elegant_mj.files import save_figure
 
 GROUPS = {"course": "trained on courses", "single": "trained on one obstacle (transfer)",
           "untrained": "untrained (w = 0)"}
@@ -169,7 +170,7 @@ def _fig_weights(weights: dict[str, np.ndarray], path: Path, cfg: Config) -> Non
     ax.set_title("Learned weights: courses vs one obstacle (thin: each seed)", fontsize=9)
     ax.legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)
     plt.close(fig)
 
 
@@ -199,7 +200,7 @@ def _fig_clearing(groups: dict[str, Any], training: dict[str, Any], sz: dict[str
     a2.set_ylim(0, 102)
     a2.legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)
     plt.close(fig)
 
 

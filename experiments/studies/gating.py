@@ -22,6 +22,7 @@ from elegant_mj.experiments import report as R
 from elegant_mj.experiments.studies import common as U
 
 from elegant_mj.config import Config
+from elegant_mj.files import save_figure
 
 CONDITIONS: dict[str, dict[str, Any]] = {
     "stance": {"controller.gate": "stance"},
@@ -134,7 +135,7 @@ def _fig_curves(per: dict[str, Any], sz: dict[str, Any], path: Path) -> None:
         ax.set_ylim(0, 1.02)
     axes[0][0].legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)
     plt.close(fig)
 
 
@@ -156,7 +157,7 @@ def _fig_errors(per: dict[str, Any], sz: dict[str, Any], path: Path) -> None:
     ax.set_title("Errors per seed: mean, 95 % CI over seeds, and each seed", fontsize=9)
     ax.legend(fontsize=7, ncol=2)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)
     plt.close(fig)
 
 

@@ -24,6 +24,7 @@ from elegant_mj.experiments import report as R
 from elegant_mj.experiments.studies import common as U
 
 from elegant_mj.config import Config
+from elegant_mj.files import save_figure
 
 CONDITIONS: dict[str, dict[str, Any]] = {
     "clean": {},
@@ -132,7 +133,7 @@ def _fig(per: dict[str, Any], sz: dict[str, Any], path: Path) -> None:
     a2.legend(fontsize=7)
     fig.suptitle(f"Noisy vision: mean and 95 % CI over {sz['seeds']} seeds", fontsize=9)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)
     plt.close(fig)
 
 
@@ -150,7 +151,7 @@ def _fig_curves(per: dict[str, Any], sz: dict[str, Any], path: Path) -> None:
     ax.set_title(f"Learning under vision faults, mean and 95 % CI over {sz['seeds']} seeds",
                  fontsize=9)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)
     plt.close(fig)
 
 

@@ -21,6 +21,7 @@ from elegant_mj.experiments.studies import course, gating, noise
 
 from elegant_mj.config import Config
 from elegant_mj.errors import ConfigError
+from elegant_mj.files import write_text_atomic
 
 STUDIES = {"gating": gating, "course": course, "noise": noise}
 TITLES = {"gating": "Study: gating ablation (Exp 4)", "course": "Study: cluttered terrain "
@@ -113,15 +114,15 @@ def run_study(name: str, cfg: Config, out: Path, full: bool = False, workers: in
               R.para("The base configuration; each run's own `config.toml` (under `runs/`) adds "
                      "its condition, seed and trial count."),
               R.code(text, "toml")]
-    (out / "REPORT.md").write_text(R.to_markdown(blocks))
-    (out / "REPORT.html").write_text(R.to_html(blocks, TITLES[name]))
+    write_text_atomic(out / "REPORT.md", R.to_markdown(blocks))
+    write_text_atomic(out / "REPORT.html", R.to_html(blocks, TITLES[name]))
     wall = time.perf_counter() - t0
     timing: dict[str, Any] = {"wall_s": round(wall, 2), "runs": len(specs), "backend": backend,
                               "workers": workers, "resumed": resume}
     if name == "course":
         # Kept out of results.json and the report, which a resumed run reproduces byte for byte.
         timing["placement_cost"] = course.placement_cost(cfg)
-    (out / "timing.json").write_text(json.dumps(timing, indent=2) + "\n")
+    write_text_atomic(out / "timing.json", json.dumps(timing, indent=2) + "\n")
     if progress:
         print(f"study {name}: {len(specs)} learning runs, {wall:.0f} s; report in "
               f"{out / 'REPORT.md'}")
@@ -149,12 +150,12 @@ def extend_report(cfg: Config, out: Path, full: bool, workers: int | None, resum
     REPORT.md and REPORT.html (before its method notes, or at the end)."""
     blocks = beyond_the_paper(cfg, out, full, workers, resume, backend, address, progress)
     md = out / "REPORT.md"
-    md.write_text(insert_section(md.read_text() if md.exists() else "",
+    write_text_atomic(md, insert_section(md.read_text() if md.exists() else "",
                                  R.to_markdown(blocks), "\n## Method notes"))
     page = out / "REPORT.html"
     body = R.to_html(blocks, "").split("<body>", 1)[1].rsplit("</body>", 1)[0]
     text = page.read_text() if page.exists() else ""
-    page.write_text(insert_section(text, body, "<h2>Method notes", "</body>"))
+    write_text_atomic(page, insert_section(text, body, "<h2>Method notes", "</body>"))
 
 
 def insert_section(text: str, section: str, before: str, fallback: str | None = None) -> str:
