@@ -85,3 +85,42 @@ def test_a_corrupt_result_is_a_one_line_error(tmp_path, capsys):
     capsys.readouterr()
     _one_line_error(capsys, main(args), "bln-seed0.json")
     assert (out / "results" / "bln-seed0.json").read_text() == "{not json"  # left as it was
+
+
+_TINY = ["--learners", "bln", "--seeds", "1", "--budget-trials", "3", "--set",
+         "trial.timeout_cycles=2"]
+
+
+@pytest.fixture(scope="module")
+def finished_compare(tmp_path_factory):
+    out = tmp_path_factory.mktemp("cmp") / "cmp"
+    assert main(["compare", *_TINY, "--out", str(out)]) == 0
+    return out
+
+
+@pytest.mark.parametrize(("damage", "needle"), [
+    ("{not json", "unreadable"),
+    ("[1, 2]", "a JSON list"),
+    ('{"learner": "bln"}', "'seed' is missing"),
+    ("WRONG_TYPES", "'trials' is missing or not int or NoneType"),
+    ("OTHER_SEED", "it is bln seed 3"),
+    ("SHORT_ERRORS", "'errors' is not one 0/1 per trial run"),
+])
+def test_a_damaged_result_on_resume_is_one_line_naming_it(damage, needle, finished_compare,
+                                                          tmp_path, capsys):
+    import shutil
+
+    out = tmp_path / "cmp"
+    shutil.copytree(finished_compare, out)
+    path = out / "results" / "bln-seed0.json"
+    rec = json.loads(path.read_text())
+    text = {"WRONG_TYPES": json.dumps({**rec, "trials": "many"}),
+            "OTHER_SEED": json.dumps({**rec, "seed": 3}),
+            "SHORT_ERRORS": json.dumps({**rec, "errors": rec["errors"][:-1]})}.get(damage, damage)
+    path.write_text(text)
+    capsys.readouterr()
+    assert main(["compare", *_TINY, "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    lines = [ln for ln in err.splitlines() if ln.strip() and "\r" not in ln]
+    assert len(lines) == 1 and str(path) in lines[0] and needle in lines[0], err
+    assert path.read_text() == text  # left as it was

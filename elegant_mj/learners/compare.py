@@ -78,14 +78,19 @@ def run_compare(cfg: Config, learners: Sequence[str], seeds: int, budget: int, o
     save_toml(cfg, out / "config.toml")
     write_text_atomic(out / "compare.json", json.dumps(
         {"settings": settings, "config": to_dict(cfg)}, indent=1))
-    cal = calibrate(cfg)
+    runs = [(name, seed, out / "results" / f"{name}-seed{seed}.json")
+            for name in learners for seed in range(seeds)]
+    # Every finished run's file is checked before anything runs: a damaged one is named in
+    # one line, not after the other learners have run.
+    finished = {path: read_result(path, name, seed, budget)
+                for name, seed, path in runs if path.exists()}
+    cal = calibrate(cfg) if len(finished) < len(runs) else None
     results = []
-    for name in learners:
-        for seed in range(seeds):
-            path = out / "results" / f"{name}-seed{seed}.json"
-            if path.exists():
-                results.append(read_result(path, name, seed, budget))
-                continue
+    for name, seed, path in runs:
+        if path in finished:
+            results.append(finished[path])
+        else:
+            assert cal is not None
             results.append(_run_one(cfg, cal, name, seed, budget, path, progress))
     return results
 
