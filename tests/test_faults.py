@@ -308,11 +308,13 @@ def _has_mapped(pid: int, name: str) -> bool:
         return False
 
 
-@pytest.mark.parametrize("after", [0.0, 0.05, 0.3, 1.0])
+@pytest.mark.parametrize("after", [0.0, 0.02, 0.1, 0.5])
 def test_sigint_while_the_command_starts_is_one_line_and_130(after, tmp_path):
-    # The entry module installs the handlers before anything heavy is imported; numpy's
-    # library appearing in the process's maps shows the heavy imports have begun, so these
-    # signals land somewhere in them (or in the command's first steps).
+    # The entry module installs the handlers before the command line is imported. The _json
+    # extension module appears in the process's maps while that import runs (config, cli),
+    # before `cli.safety` installs the command's own handlers: these signals land in the
+    # import, or in the command's first steps. (Neither the package nor the entry module
+    # imports json; if one ever does, pick another module of the command line's imports.)
     import signal
     import time
 
@@ -322,7 +324,7 @@ def test_sigint_while_the_command_starts_is_one_line_and_130(after, tmp_path):
     p = subprocess.Popen([exe, "learn", "--out", str(tmp_path / "r"), "--trials", "100000",
                           *TINY], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     t0 = time.monotonic()
-    while not _has_mapped(p.pid, "numpy"):
+    while not _has_mapped(p.pid, "/_json."):
         assert p.poll() is None and time.monotonic() - t0 < 120, p.communicate()
         time.sleep(0.002)
     time.sleep(after)
