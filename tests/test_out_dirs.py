@@ -65,7 +65,9 @@ def test_two_processes_on_one_directory(command, tmp_path):
         assert time.monotonic() - t0 < 300
         time.sleep(0.05)
     winner.send_signal(signal.SIGINT)
-    werr = winner.communicate(timeout=60)[1]
+    # Generous: a SIGINT during a cold numba compile waits for it (files.signals_held), a
+    # minute or more on a loaded machine.
+    werr = winner.communicate(timeout=600)[1]
     assert winner.returncode == 130, werr
     assert json.loads((out / MARKER).read_text())["made_by"].split()[0] == command
     if command == "learn":
