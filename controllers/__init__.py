@@ -5,7 +5,15 @@ observation it is given.
 """
 
 from .layout import REFLEX_NAMES, REFLEX_NONE, REFLEX_PE, REFLEX_PP
-from .stepper import ElegantStepper, StepperParams, controller_reset, controller_step
+from .stepper import (
+    ElegantStepper,
+    StepperParams,
+    controller_drive,
+    controller_reset,
+    controller_sense,
+    controller_step,
+    dbl_bound,
+)
 
 __all__ = [
     "REFLEX_NAMES",
@@ -14,6 +22,9 @@ __all__ = [
     "REFLEX_PP",
     "ElegantStepper",
     "StepperParams",
+    "controller_drive",
     "controller_reset",
+    "controller_sense",
     "controller_step",
+    "dbl_bound",
 ]

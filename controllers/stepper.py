@@ -118,17 +118,28 @@ def stm_gate(p: np.ndarray, phi: float, foot_down: float) -> float:
     return p[L.P_GATE_GAIN] if foot_down <= 0.5 else 0.0
 
 
-@njit
-def controller_step(p: np.ndarray, s: np.ndarray, stm: np.ndarray, act: np.ndarray,
-                    w: np.ndarray, range_m: float, foot_down: float, reflex: int,
-                    noise: float) -> float:
-    """Advance the controller by one step of p[P_DT] and return Lift (the muscle command).
+def dbl_bound(p: np.ndarray) -> float:
+    """The largest |Delta bl| the BLN can output (eq. 5), from the parameters p.
 
-    Order within the step: learning on this step's reflex (eq. 7), encoding (§3.2), STM (eq. 2),
-    traces (eq. 4), BLN (eqs. 3, 5, 6), then the CPG (Fig. 2) with the lift reflex and the
-    paw-placement response.
-    """
-    dt = p[L.P_DT]
+    STM starts at 0 and each step of eq. 2 is a convex mix (dt <= tau_STM) of x and a one-hot
+    drive of height g, so x_i >= 0 and sum_i x_i <= g_max throughout. Eq. 7 renormalises w to
+    ||w|| = 1 (w = 0 before the first reflex), so |w_i| <= 1, and |Delta bl| = |sum_i w_i x_i|
+    <= max_i |w_i| sum_i x_i <= g_max. (Cauchy-Schwarz gives the same: ||x||_2 <= sum_i x_i.)
+    The bound is reached by w = e_i with x_i -> g_max (a long stance in cell i). g_max is 1 for
+    the stance and continuous gates, `P_GATE_GAIN` for the phase and swing gates."""
+    mode = int(p[L.P_GATE])
+    if mode in (L.GATE_PHASE, L.GATE_SWING):
+        return float(p[L.P_GATE_GAIN])
+    return 1.0
+
+
+@njit
+def controller_sense(p: np.ndarray, s: np.ndarray, stm: np.ndarray, act: np.ndarray,
+                     w: np.ndarray, range_m: float, foot_down: float, reflex: int,
+                     noise: float) -> float:
+    """The first half of a step, up to the BLN's input: learning on this step's reflex
+    (eq. 7) and the paw-placement trigger, encoding (§3.2), STM (eq. 2) and traces (eq. 4).
+    Returns the range d in strides (-1: nothing in sight), which `controller_drive` needs."""
     t = s[L.S_TIME]
     if reflex != 0:
         if p[L.P_LEARN] > 0.0:
@@ -145,9 +156,19 @@ def controller_step(p: np.ndarray, s: np.ndarray, stm: np.ndarray, act: np.ndarr
     cell = encode_cell(d, p[L.P_CELL_WIDTH], int(p[L.P_N_CELLS]))
     s[L.S_CELL] = cell
 
-    stm_update(stm, cell, stm_gate(p, s[L.S_PHI], foot_down), dt, p[L.P_TAU_STM])
-    trace_update(act, stm, w, dt, p[L.P_TAU_ACT], p[L.P_TRACE_SYNAPSE] > 0.0)
-    dbl = bln_drive(w, stm)
+    stm_update(stm, cell, stm_gate(p, s[L.S_PHI], foot_down), p[L.P_DT], p[L.P_TAU_STM])
+    trace_update(act, stm, w, p[L.P_DT], p[L.P_TAU_ACT], p[L.P_TRACE_SYNAPSE] > 0.0)
+    return d
+
+
+@njit
+def controller_drive(p: np.ndarray, s: np.ndarray, dbl: float, d: float) -> float:
+    """The second half of a step, from the BLN's input Delta bl (eq. 5) on: bl (eq. 6), the
+    CPG (Fig. 2) with the lift reflex (which looks at `d`, the range in strides) and the
+    paw-placement response. Returns Lift. `controller_step` feeds it sum_i w_i x_i^STM; the
+    task `elegant_mj/SteppingBL-v0` feeds it a learner's action instead."""
+    dt = p[L.P_DT]
+    t = s[L.S_TIME]
     s[L.S_DBL] = dbl
     bl = bl_update(s[L.S_BL], dbl, dt, p[L.P_TAU_BL], p[L.P_AUTHORITY], p[L.P_TONIC_BL],
                    p[L.P_BL_MIN], p[L.P_BL_MAX])
@@ -184,6 +205,20 @@ def controller_step(p: np.ndarray, s: np.ndarray, stm: np.ndarray, act: np.ndarr
     s[L.S_TIME] = t + dt
     s[L.S_STEP] += 1.0
     return lift
+
+
+@njit
+def controller_step(p: np.ndarray, s: np.ndarray, stm: np.ndarray, act: np.ndarray,
+                    w: np.ndarray, range_m: float, foot_down: float, reflex: int,
+                    noise: float) -> float:
+    """Advance the controller by one step of p[P_DT] and return Lift (the muscle command).
+
+    Order within the step: learning on this step's reflex (eq. 7), encoding (§3.2), STM (eq. 2),
+    traces (eq. 4) (`controller_sense`), then the BLN (eqs. 3, 5, 6), the CPG (Fig. 2) with the
+    lift reflex and the paw-placement response (`controller_drive`).
+    """
+    d = controller_sense(p, s, stm, act, w, range_m, foot_down, reflex, noise)
+    return controller_drive(p, s, bln_drive(w, stm), d)
 
 
 def trial_noise(out: np.ndarray, seed: int, trial: int, sigma: float, dropout: float) -> None:

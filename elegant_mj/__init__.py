@@ -27,14 +27,17 @@ if "MUJOCO_GL" not in os.environ:
 __version__ = "0.1.0"
 
 GYM_ENV_ID = "elegant_mj/Stepping-v0"
+GYM_BL_ENV_ID = "elegant_mj/SteppingBL-v0"
 
 
 def _register(gymnasium: Any) -> None:
-    """Register the Gymnasium id. The environment module (and dm_control, MuJoCo) loads only
+    """Register the Gymnasium ids. The environment module (and dm_control, MuJoCo) loads only
     when `gymnasium.make` first builds one. No max_episode_steps: the task's own timeout
     (trial.timeout_cycles) truncates, at any control timestep."""
     if GYM_ENV_ID not in gymnasium.registry:
         gymnasium.register(GYM_ENV_ID, entry_point="elegant_mj.env.gym_env:SteppingEnv")
+    if GYM_BL_ENV_ID not in gymnasium.registry:
+        gymnasium.register(GYM_BL_ENV_ID, entry_point="elegant_mj.env.bl_env:SteppingBLEnv")
 
 
 class _RegisterOnGymnasiumImport(importlib.abc.MetaPathFinder):

@@ -1,6 +1,7 @@
 """Benchmark paths through the environments: the dm_control task stepped by the learning
 `ElegantStepper` (one physics step per action), the Gymnasium environment at its default
-control timestep, and `gymnasium.vector.AsyncVectorEnv` with two of them. Each callable
+control timestep, `gymnasium.vector.AsyncVectorEnv` with two of them, and the in-process
+`SteppingVectorEnv` of 8 legs for both tasks. Each callable
 returns physics steps per second; episodes continue across calls."""
 
 from __future__ import annotations
@@ -100,6 +101,31 @@ def bench_async_path(cfg: Config, cal: Calibration, steps: int = BENCH_ENV_STEPS
         for _ in range(actions):
             *_, info = envs.step(action)
             total += int(np.sum(info["physics_steps_this_step"]))
+        return total / (time.perf_counter() - t0)
+
+    run.close = envs.close  # type: ignore[attr-defined]
+    return run
+
+
+def bench_vector_path(cfg: Config, cal: Calibration, task: str, steps: int = BENCH_ENV_STEPS,
+                      n_envs: int = 8) -> Callable[[], float]:
+    """`SteppingVectorEnv` of `n_envs` legs in this process (one core): physics steps per
+    second summed over the legs. "lift" acts every `env.control_timestep` with Lift 0.91;
+    "bl" once per stance with Delta bl = 0 (the CPG's own gait)."""
+    from elegant_mj.env.vector import SteppingVectorEnv
+
+    envs = SteppingVectorEnv(n_envs, task=task, config=cfg, calibration=cal)
+    envs.reset(seed=0)
+    action = np.full((n_envs, 1), ACTION if task == "lift" else 0.0, dtype=np.float32)
+    for _ in range(20):  # compile and warm up
+        envs.step(action)
+
+    def run() -> float:
+        total = 0.0
+        t0 = time.perf_counter()
+        while total < steps:
+            envs.step(action)
+            total += float(envs.physics_steps_last.sum())
         return total / (time.perf_counter() - t0)
 
     run.close = envs.close  # type: ignore[attr-defined]

@@ -8,7 +8,10 @@
   logging off), the controller stepped every physics step;
 - env: the dm_control environment driven by `ElegantStepper`;
 - gym / gym_async2: the Gymnasium environment at its default control timestep (0.01 s), alone
-  and in an `AsyncVectorEnv` of 2 (bench/env_path.py);
+  and in an `AsyncVectorEnv` of 2 (bench/env_path.py; its ratio is summed over 2 worker
+  processes, so per core used it is half that or less);
+- vector8_lift / vector8_bl: `SteppingVectorEnv`, 8 legs of Stepping-v0 / SteppingBL-v0
+  stepped by one compiled call in this process (one core);
 - logging: closed loop with MCAP logging at the default rate, if available;
 - worlds: learning trials per second in the kinematic world against the physical one
   (bench/kinematic_bench.py; `bench --kinematic` also times its reproductions).
@@ -162,13 +165,22 @@ def run_bench(cfg: Config | None = None, repeats: int = 5, trials: int = 10) -> 
 
 
 def _extra_paths(cfg: Config, cal: Any, trials: int) -> dict[str, Any]:
-    from elegant_mj.bench.env_path import bench_async_path, bench_env_path, bench_gym_path
+    from elegant_mj.bench.env_path import (
+        bench_async_path,
+        bench_env_path,
+        bench_gym_path,
+        bench_vector_path,
+    )
     from elegant_mj.bench.logging_path import bench_logging_paths
 
     # env: dm_control, one physics step per action; gym: Gymnasium at env.control_timestep;
     # gym_async2: AsyncVectorEnv of 2 (physics steps summed over both).
     paths: dict[str, Any] = {"env": bench_env_path(cfg, cal), "gym": bench_gym_path(cfg, cal),
-                             "gym_async2": bench_async_path(cfg, cal)}
+                             "gym_async2": bench_async_path(cfg, cal),
+                             # vector8_*: SteppingVectorEnv, 8 legs stepped by one compiled call
+                             # in this process (one core), for Stepping-v0 and SteppingBL-v0.
+                             "vector8_lift": bench_vector_path(cfg, cal, "lift"),
+                             "vector8_bl": bench_vector_path(cfg, cal, "bl")}
     paths.update(bench_logging_paths(cfg, cal, trials=trials))
     return paths
 

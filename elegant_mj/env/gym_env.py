@@ -38,6 +38,7 @@ class SteppingEnv(gym.Env[np.ndarray, np.ndarray]):
     [0, hip limit + stance preload] (the servo set-points the hip can reach)."""
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 50}
+    RESET_OPTIONS: ClassVar[tuple[str, ...]] = ("d0",)
 
     def __init__(self, obstacle_scale: float | None = None,
                  control_timestep: float | None = None, render_mode: str | None = None,
@@ -89,9 +90,10 @@ class SteppingEnv(gym.Env[np.ndarray, np.ndarray]):
             options = {}
         if not isinstance(options, Mapping):
             raise ArgumentError(f"reset options must be a dict, got {type(options).__name__}")
-        bad = sorted(map(str, set(options) - {"d0"}))
+        bad = sorted(map(str, set(options) - set(self.RESET_OPTIONS)))
         if bad:
-            raise ArgumentError(f"unknown reset option(s) {', '.join(bad)} (known: d0)")
+            raise ArgumentError(f"unknown reset option(s) {', '.join(bad)} "
+                                f"(known: {', '.join(self.RESET_OPTIONS)})")
         t = self.cfg.trial
         if "d0" in options:
             d0 = real("reset option d0", options["d0"])
@@ -103,6 +105,7 @@ class SteppingEnv(gym.Env[np.ndarray, np.ndarray]):
         self.physics.reset_trial(d0)
         self.physics.bind_views()
         self.episode.start(d0)
+        self._on_reset(options)
         self._ready = True
         self._last_steps = 0
         return self._observation(), self._info(0)
@@ -151,6 +154,9 @@ class SteppingEnv(gym.Env[np.ndarray, np.ndarray]):
                                f"(gymnasium.make)")
 
     # ---- helpers ---------------------------------------------------------------------------
+    def _on_reset(self, options: dict[str, Any]) -> None:
+        """After the episode's start, before the first observation (subclasses' hook)."""
+
     def observation_dict(self) -> dict[str, np.ndarray]:
         """The float64 values the observation was rounded from, as (1,) arrays by key (what
         `controllers.ElegantStepper.act` reads)."""

@@ -89,3 +89,30 @@ def call_model_data(typingctx, fn, m, d):  # type: ignore[no-untyped-def]
         return context.get_dummy_value()
 
     return sig, codegen
+
+
+@intrinsic
+def f64_pointer(typingctx, addr):  # type: ignore[no-untyped-def]
+    """The address `addr` (an integer) as a float64 pointer, for `numba.carray`: a compiled
+    loop over several MjData reads each one's arrays (sensordata, ctrl, ...) through them."""
+    if not isinstance(addr, types.Integer):
+        return None
+    sig = types.CPointer(types.float64)(addr)
+
+    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+        return builder.inttoptr(args[0], ir.DoubleType().as_pointer())
+
+    return sig, codegen
+
+
+@intrinsic
+def i32_pointer(typingctx, addr):  # type: ignore[no-untyped-def]
+    """The address `addr` as an int32 pointer (MjData's warning counters)."""
+    if not isinstance(addr, types.Integer):
+        return None
+    sig = types.CPointer(types.int32)(addr)
+
+    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+        return builder.inttoptr(args[0], ir.IntType(32).as_pointer())
+
+    return sig, codegen
