@@ -1,5 +1,5 @@
-"""`elegant-mj compare`: the learning criterion, each learner's run (PPO as a short smoke
-test), the results on disk, resume, and one-line errors."""
+"""`elegant-mj compare`: the learning criterion, each learner's run through the pool (a short
+smoke test), the results on disk, a resumed compare's results, and one-line errors."""
 
 from __future__ import annotations
 
@@ -25,28 +25,47 @@ def test_criterion_needs_the_window_to_stay_below_the_limit():
     assert is_error(1, "cleared") and is_error(0, "fell") and is_error(0, "timeout")
 
 
-def test_compare_runs_each_learner_and_resumes(tmp_path, capsys):
+TINY = ["--set", "compare.cmaes_popsize=2", "--set", "compare.cmaes_trials_per_eval=2",
+        "--set", "compare.es_pairs=1", "--set", "compare.ppo_n_steps=16",
+        "--set", "compare.ppo_bl_n_steps=4", "--set", "compare.ppo_envs=2",
+        "--set", "trial.timeout_cycles=3", "--set", "compare.eval_trials=1"]
+
+
+def _results(out) -> dict[str, dict]:
+    return {p.name: {k: v for k, v in json.loads(p.read_text()).items() if k != "wall_s"}
+            for p in sorted((out / "results").glob("*.json"))}
+
+
+def test_compare_runs_each_learner_and_a_resumed_compare_gives_the_same_results(tmp_path,
+                                                                                 capsys):
+    """Every learner runs its budget through the pool (2 workers); a compare whose runs were
+    partly lost (one result deleted, as a kill would leave it) and resumed recomputes the same
+    record, and the untouched ones are read back, not rerun."""
     out = tmp_path / "cmp"
-    args = ["compare", "--learners", "bln,cmaes,ppo", "--seeds", "1", "--budget-trials", "6",
-            "--out", str(out), "--set", "compare.cmaes_popsize=2",
-            "--set", "compare.cmaes_trials_per_eval=2", "--set", "compare.ppo_n_steps=64"]
+    args = ["compare", "--learners", "bln,cmaes,es,ppo,ppo_bl", "--seeds", "1",
+            "--budget-trials", "4", "--out", str(out), *TINY]
     assert main(args) == 0, capsys.readouterr().err
-    for name in ("bln", "cmaes", "ppo"):
-        rec = json.loads((out / "results" / f"{name}-seed0.json").read_text())
-        assert rec["trials_run"] == 6 and len(rec["errors"]) == 6
-        assert rec["trials"] is None  # 6 trials cannot fill a 50-trial window: "not reached"
+    first = _results(out)
+    assert len(first) == 5
+    for rec in first.values():
+        assert rec["trials_run"] == 4 and len(rec["errors"]) == len(rec["physics_steps"]) == 4
+        assert rec["trials"] is None  # 4 trials cannot fill a 50-trial window: "not reached"
         assert rec["errors_on_the_way"] == rec["errors_total"] == sum(rec["errors"])
-    # The untrained PPO policy never clears: every one of its trials is an error.
-    assert json.loads((out / "results" / "ppo-seed0.json").read_text())["errors_total"] == 6
+    assert first["ppo-seed0.json"]["errors_total"] == 4  # raw Lift, untrained: never clears
     report = (out / "REPORT.md").read_text()
-    assert report.count("not reached") == 3 and "curves.png" in report
+    rows = [ln for ln in report.splitlines() if "not reached within 4 trials (0 of 1" in ln]
+    assert len(rows) == 5 and "curves.png" in report
     assert (out / "curves.png").stat().st_size > 1000 and (out / "config.toml").exists()
-    first = capsys.readouterr().out
-    # Resume: the same command reuses the finished runs (same results, no new work).
-    stamp = (out / "results" / "ppo-seed0.json").stat().st_mtime_ns
-    assert main(args) == 0
-    assert (out / "results" / "ppo-seed0.json").stat().st_mtime_ns == stamp
-    assert capsys.readouterr().out == first
+    results_json = (out / "results.json").read_bytes()
+    capsys.readouterr()
+    # Without --resume the directory is refused, and nothing changes.
+    _one_line_error(capsys, main(args), "--resume")
+    (out / "results" / "ppo_bl-seed0.json").unlink()
+    stamp = (out / "results" / "bln-seed0.json").stat().st_mtime_ns
+    assert main([*args, "--resume"]) == 0
+    assert (out / "results" / "bln-seed0.json").stat().st_mtime_ns == stamp  # read back
+    assert _results(out) == first  # ppo_bl recomputed: the same record
+    assert (out / "results.json").read_bytes() == results_json
 
 
 def _one_line_error(capsys, code: int, needle: str) -> None:
@@ -57,16 +76,21 @@ def _one_line_error(capsys, code: int, needle: str) -> None:
 
 def test_other_settings_in_the_same_directory_are_refused(tmp_path, capsys):
     out = tmp_path / "c"
-    base = ["compare", "--learners", "bln", "--seeds", "1", "--out", str(out)]
+    base = ["compare", "--learners", "bln", "--seeds", "1", "--out", str(out), "--set",
+            "trial.timeout_cycles=3"]
     assert main([*base, "--budget-trials", "3"]) == 0
     before = (out / "results" / "bln-seed0.json").read_text()
     capsys.readouterr()
-    _one_line_error(capsys, main([*base, "--budget-trials", "4"]), "other settings")
+    _one_line_error(capsys, main([*base, "--budget-trials", "4", "--resume"]),
+                    "other settings")
     assert (out / "results" / "bln-seed0.json").read_text() == before  # nothing lost
 
 
 @pytest.mark.parametrize(("args", "needle"), [
     (["--learners", "bln,sac"], "--learners"),
+    (["--workers", "0"], "--workers"),
+    (["--set", "compare.cmaes_popsize=1", "--learners", "cmaes", "--budget-trials", "1"],
+     "cmaes_popsize"),
     (["--learners", "bln,bln"], "twice"),
     (["--seeds", "0"], "--seeds"),
     (["--budget-trials", "0"], "--budget-trials"),
@@ -79,11 +103,11 @@ def test_bad_input_is_one_line(tmp_path, capsys, args, needle):
 def test_a_corrupt_result_is_a_one_line_error(tmp_path, capsys):
     out = tmp_path / "c"
     args = ["compare", "--learners", "bln", "--seeds", "1", "--budget-trials", "2", "--out",
-            str(out)]
+            str(out), "--set", "trial.timeout_cycles=3"]
     assert main(args) == 0
     (out / "results" / "bln-seed0.json").write_text("{not json")
     capsys.readouterr()
-    _one_line_error(capsys, main(args), "bln-seed0.json")
+    _one_line_error(capsys, main([*args, "--resume"]), "bln-seed0.json")
     assert (out / "results" / "bln-seed0.json").read_text() == "{not json"  # left as it was
 
 
@@ -119,7 +143,7 @@ def test_a_damaged_result_on_resume_is_one_line_naming_it(damage, needle, finish
             "SHORT_ERRORS": json.dumps({**rec, "errors": rec["errors"][:-1]})}.get(damage, damage)
     path.write_text(text)
     capsys.readouterr()
-    assert main(["compare", *_TINY, "--out", str(out)]) == 2
+    assert main(["compare", *_TINY, "--out", str(out), "--resume"]) == 2
     err = capsys.readouterr().err
     lines = [ln for ln in err.splitlines() if ln.strip() and "\r" not in ln]
     assert len(lines) == 1 and str(path) in lines[0] and needle in lines[0], err

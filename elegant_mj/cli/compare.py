@@ -6,11 +6,12 @@ import argparse
 from pathlib import Path
 
 from elegant_mj.config import Config
+from elegant_mj.errors import ConfigError
 from elegant_mj.learners.compare import QUICK, parse_learners, run_compare
-from elegant_mj.learners.report import write_report
+from elegant_mj.learners.report import summarise, write_report
 
-DEFAULT_SEEDS = 3
-DEFAULT_BUDGET = 500
+DEFAULT_SEEDS = 5
+DEFAULT_BUDGET = 5000
 
 
 def compare_command(cfg: Config, args: argparse.Namespace, out: Path) -> None:
@@ -21,10 +22,15 @@ def compare_command(cfg: Config, args: argparse.Namespace, out: Path) -> None:
         QUICK["budget_trials"] if args.quick else DEFAULT_BUDGET)
     if args.quick:
         cfg.trial.timeout_cycles = QUICK["timeout_cycles"]
-    results = run_compare(cfg, learners, seeds, budget, out)
-    report = write_report(results, cfg, out)
-    for r in results:
-        reached = "not reached" if r["trials"] is None else f"{r['trials']} trials"
-        print(f"{r['learner']:5s} seed {r['seed']}: criterion {reached}, "
-              f"{r['errors_on_the_way']} errors on the way, {r['wall_s']:.1f} s")
+        cfg.compare.eval_trials = QUICK["eval_trials"]
+    if args.workers < 1:
+        raise ConfigError(f"--workers must be at least 1, got {args.workers}")
+    run = run_compare(cfg, learners, seeds, budget, out, resume=args.resume,
+                      tune=args.tune and not args.quick, tune_budget=args.tune_budget,
+                      tune_seeds=args.tune_seeds, workers=args.workers)
+    report = write_report(run, cfg, out)
+    for r in summarise(run["results"]):
+        t = r["trials_to_criterion"]["text"]
+        print(f"{r['learner']:6s} ({r['seeds']} seeds): trials to criterion {t}; errors on "
+              f"the way {r['errors_on_the_way_median']:.0f}; {r['wall_s_total']:.1f} s")
     print(f"report: {report}")

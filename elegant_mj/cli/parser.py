@@ -165,17 +165,30 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--mcap", action="store_true", help="write DIR/log.mcap (needs --out)")
     _config_args(p)
 
-    p = sub.add_parser("compare", help="BLN, CMA-ES and PPO learning the same task")
-    p.add_argument("--learners", default="bln,cmaes,ppo",
-                   help="comma-separated subset of bln, cmaes, ppo (default: all three)")
-    p.add_argument("--seeds", type=_int, help="runs per learner, seeds 0..K-1 (default 3)")
-    p.add_argument("--budget-trials", type=_int, help="trials (episodes) per run (default 500)")
+    p = sub.add_parser("compare", help="BLN, CMA-ES, ES and PPO (two tasks) learning the "
+                                       "same task")
+    p.add_argument("--learners", default="bln,cmaes,es,ppo,ppo_bl",
+                   help="comma-separated subset of bln, cmaes, es, ppo, ppo_bl (default: all)")
+    p.add_argument("--seeds", type=_int, help="runs per learner, seeds 0..K-1 (default 5)")
+    p.add_argument("--budget-trials", type=_int,
+                   help="trials (episodes) per run (default 5000)")
     p.add_argument("--scale", type=_float, help="obstacle scale (sets trial.scale)")
     p.add_argument("--out", metavar="DIR", required=True,
-                   help="results, config, curves.png and REPORT.md; rerun to resume")
+                   help="results, config, curves.png, results.json and REPORT.md")
+    p.add_argument("--resume", action="store_true",
+                   help="continue the comparison in --out: finished runs are read back")
+    p.add_argument("--tune", action="store_true",
+                   help="first search 4 hyperparameter configurations per baseline on "
+                        "tuning seeds 1000.. (disjoint from the reported ones)")
+    p.add_argument("--tune-budget", type=_int, default=500,
+                   help="trials per search run (default 500)")
+    p.add_argument("--tune-seeds", type=_int, default=1,
+                   help="tuning seeds per configuration (default 1)")
+    p.add_argument("--workers", type=_int, default=2,
+                   help="processes, one (learner, seed) each (default 2)")
     p.add_argument("--quick", action="store_true",
-                   help="1 seed and 100 trials unless given; trials time out after 10 "
-                        "cycles (a small, fast comparison)")
+                   help="1 seed and 100 trials unless given, no search; trials time out "
+                        "after 10 cycles (a small, fast comparison)")
     _config_args(p)
 
     p = sub.add_parser("log", help="MCAP log utilities")

@@ -239,15 +239,39 @@ class CompareConfig:
     max_error_rate: float = 0.05
     """A learner has learned when the window's error rate is at most this and stays there."""
     cmaes_trials_per_eval: int = 5
-    """Trials (each from a new start) in one CMA-ES fitness evaluation."""
+    """Trials in one CMA-ES fitness evaluation; their starts are stratified over d0 and shared
+    by the generation (learners/starts.py)."""
     cmaes_sigma0: float = 0.1
     """Initial CMA-ES step size on the 40 BLN weights (trained weights are of order 0.1-1)."""
-    cmaes_popsize: int = 8
-    """CMA-ES population per generation."""
+    cmaes_popsize: int = 0
+    """CMA-ES population per generation; 0: cma's default rule 4 + floor(3 ln n), 15 for the
+    40 weights."""
+    es_pairs: int = 8
+    """ES: antithetic pairs of perturbations per iteration (2 trials each)."""
+    es_sigma: float = 0.1
+    """ES: perturbation size on the weights."""
+    es_learning_rate: float = 0.1
+    """ES: step on the weights per iteration, times the rank-weighted mean direction / sigma."""
+    ppo_envs: int = 8
+    """PPO: legs of the in-process vector env (`env.vector.SteppingVectorEnv`)."""
     ppo_n_steps: int = 512
-    """PPO rollout length (environment steps per update)."""
+    """PPO on Stepping-v0: actions per leg per update (x ppo_envs per rollout)."""
     ppo_learning_rate: float = 3e-4
-    """PPO (Adam) learning rate."""
+    """PPO (Adam) learning rate, both tasks."""
+    ppo_gamma: float = 0.998
+    """PPO on Stepping-v0 (0.01 s per action): the horizon 1 / (1 - gamma) is 500 actions =
+    5 s, a trial's length (a clear takes about 6.4 s); the clearing bonus 640 actions ahead
+    is weighted 0.998^640 = 0.28 (0.99 gave 0.002)."""
+    ppo_bl_n_steps: int = 64
+    """PPO on SteppingBL-v0: decisions per leg per update (about 8 episodes per leg)."""
+    ppo_bl_gamma: float = 0.95
+    """PPO on SteppingBL-v0 (one decision per stance, about 1 s): horizon 20 decisions; a
+    clear is 6-8 decisions after the start."""
+    ppo_ent_coef: float = 0.0
+    """PPO entropy bonus, both tasks."""
+    eval_trials: int = 50
+    """After its budget, each run's final policy (frozen) runs this many fixed starts that no
+    learner trains on (learners/evaluate.py): what it learned, apart from its exploration."""
 
 
 @dataclass
@@ -330,9 +354,18 @@ _RANGES: dict[str, tuple[float, float, bool, bool]] = {
     "compare.max_error_rate": (0.0, 1.0, True, True),
     "compare.cmaes_trials_per_eval": (1, 10**4, True, True),
     "compare.cmaes_sigma0": (0.0, 100.0, False, True),
-    "compare.cmaes_popsize": (2, 10**4, True, True),
+    "compare.cmaes_popsize": (0, 10**4, True, True),
+    "compare.es_pairs": (1, 10**4, True, True),
+    "compare.es_sigma": (0.0, 100.0, False, True),
+    "compare.es_learning_rate": (0.0, 100.0, True, True),
+    "compare.ppo_envs": (1, 256, True, True),
     "compare.ppo_n_steps": (2, 10**7, True, True),
-    "compare.ppo_learning_rate": (0.0, 1.0, False, True),
+    "compare.ppo_learning_rate": (0.0, 1.0, True, True),
+    "compare.ppo_gamma": (0.0, 1.0, True, False),
+    "compare.ppo_bl_n_steps": (2, 10**7, True, True),
+    "compare.ppo_bl_gamma": (0.0, 1.0, True, False),
+    "compare.ppo_ent_coef": (0.0, 1.0, True, True),
+    "compare.eval_trials": (0, 10**5, True, True),
 }
 _CHOICES: dict[str, tuple[str, ...]] = {
     "world.kind": ("physical", "kinematic"),
