@@ -32,7 +32,8 @@ TINY = ["--set", "compare.cmaes_popsize=2", "--set", "compare.cmaes_trials_per_e
 
 
 def _results(out) -> dict[str, dict]:
-    return {p.name: {k: v for k, v in json.loads(p.read_text()).items() if k != "wall_s"}
+    return {p.name: {k: v for k, v in json.loads(p.read_text()).items()
+                     if k not in ("wall_s", "cpu_s")}
             for p in sorted((out / "results").glob("*.json"))}
 
 

@@ -173,16 +173,18 @@ def run_learner(cfg: Config, name: str, seed: int, budget: int, learn: bool = Tr
     reports: list[TrialReport] = []
     on_trial: OnTrial = reports.append
     cal = cal or calibrate(cfg)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     final = LEARNERS[name](cfg, cal, seed, budget, on_trial, learn=learn)
-    wall = time.perf_counter() - t0
+    # CPU seconds of this process: what the run costs on a machine shared by other work.
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     ev = final(eval_starts(cfg, eval_trials)) if eval_trials > 0 else []
     errors = [r.error for r in reports]
     c = criterion(errors, cfg.compare.window, cfg.compare.max_error_rate)
     steps = [r.physics_steps for r in reports]
     decisions = [r.decisions for r in reports]
     return {"learner": name, "seed": seed, "budget_trials": budget,
-            "trials_run": len(reports), "wall_s": round(wall, 3), **c.to_dict(),
+            "trials_run": len(reports), "wall_s": round(wall, 3), "cpu_s": round(cpu, 3),
+            **c.to_dict(),
             "physics_steps_to_criterion": None if c.trials is None else sum(steps[:c.trials]),
             "decisions_to_criterion": None if c.trials is None else sum(decisions[:c.trials]),
             "errors": [int(e) for e in errors], "physics_steps": steps, "decisions": decisions,

@@ -72,6 +72,7 @@ def summarise(results: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
                  for r in runs])),
             "physics_steps_total": int(sum(sum(r["physics_steps"]) for r in runs)),
             "wall_s_total": round(sum(r["wall_s"] for r in runs), 1),
+            "cpu_s_total": round(sum(r.get("cpu_s", 0.0) for r in runs), 1),
         })
     return rows
 
@@ -127,7 +128,7 @@ def report_text(run: dict[str, Any], cfg: Config, figure: str) -> str:
         "",
         "| learner | seeds | trials to criterion | env steps to criterion | errors on the "
         "way, median (range) | error rate, last 50 trials | final policy's error rate on "
-        f"{c.eval_trials} held-out starts | wall s (all seeds) |",
+        f"{c.eval_trials} held-out starts | wall s / CPU s (all seeds) |",
         "|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
@@ -138,7 +139,7 @@ def report_text(run: dict[str, Any], cfg: Config, figure: str) -> str:
             f"{r['physics_steps_to_criterion']['text']} | "
             f"{r['errors_on_the_way_median']:.0f} ({lo}-{hi}) | "
             f"{r['final_error_rate_median']:.2f} | {r['eval_error_rate_median']:.2f} | "
-            f"{r['wall_s_total']:.0f} |")
+            f"{r['wall_s_total']:.0f} / {r['cpu_s_total']:.0f} |")
     table = search_table(run["tuning"])
     if table:
         lines += ["", "Hyperparameter search (tuning seeds "
@@ -164,13 +165,16 @@ def write_report(run: dict[str, Any], cfg: Config, out: Path) -> Path:
     # reproduced byte for byte by the same command.
     rows = summarise(run["results"])
     search = search_table(run["tuning"])
-    timing = {"runs": {f"{r['learner']}-seed{r['seed']}": r["wall_s"] for r in run["results"]},
+    timing = {"runs": {f"{r['learner']}-seed{r['seed']}": {"wall_s": r["wall_s"],
+                                                            "cpu_s": r.get("cpu_s")}
+                       for r in run["results"]},
               "search": {f"{t['learner']}-c{t['config']}": t["wall_s"] for t in search}}
     write_text_atomic(out / "timing.json", json.dumps(timing, indent=1) + "\n")
     summary = {"settings": run["settings"], "chosen": run["chosen"],
-               "summary": [{k: v for k, v in r.items() if k != "wall_s_total"} for r in rows],
+               "summary": [{k: v for k, v in r.items() if k not in ("wall_s_total", "cpu_s_total")}
+                           for r in rows],
                "search": [{k: v for k, v in t.items() if k != "wall_s"} for t in search],
-               "runs": [{k: v for k, v in r.items() if k not in ("path", "wall_s")}
+               "runs": [{k: v for k, v in r.items() if k not in ("path", "wall_s", "cpu_s")}
                         for r in run["results"]]}
     write_text_atomic(out / "results.json", json.dumps(summary, indent=1) + "\n")
     path = out / "REPORT.md"
