@@ -20,7 +20,6 @@ episode, spaces and info are tabled in docs/ENV.md.
 
 from __future__ import annotations
 
-import math
 from typing import Any, ClassVar
 
 import gymnasium as gym
@@ -100,21 +99,7 @@ class SteppingBLEnv(SteppingEnv):
                   0, self._sense)
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        if not self._ready:
-            raise RuntimeError("call reset() before step(), and again after an episode ends")
-        a = np.asarray(action, dtype=np.float64).reshape(-1)
-        if a.size != 1 or not math.isfinite(float(a[0])):
-            raise ValueError(f"the action is one finite number, got {action!r}")
-        dbl = min(self.dbl_max, max(-self.dbl_max, float(a[0])))
-        ep, ph, c = self.episode, self.physics, self.controller
-        before = ep.steps
-        ep.terms[:] = 0.0
-        event = bl_span(MJ_STEP, ph.model.ptr._address, ph.data.ptr._address, ph.sd, ph.ctrl,
-                        ph.act_dot, ph.idx, ph.tp, ep.ts, ep.footfalls, ep.reflexes, ep.es,
-                        ep.w, ep.terms, c.p, c.s, c.stm, c.act_trace, c.w, c.noise,
-                        self._sense, dbl, self.n_max, self.until_touchdown, ph.muscle_id,
-                        ph.belt_id, c.w, False)
-        return self._finish(event, before)
+        return self._span(self._checked_action(action), self.n_max, self.until_touchdown, None)
 
     def run_frozen_bln(self, weights: np.ndarray) -> tuple[float, dict[str, Any]]:
         """The rest of the episode (after `reset`) with the built-in controller's own Delta bl
@@ -125,16 +110,21 @@ class SteppingBLEnv(SteppingEnv):
         w = np.asarray(weights, dtype=np.float64)
         if w.shape != self.controller.stm.shape or not np.all(np.isfinite(w)):
             raise ValueError(f"weights must be {self.controller.stm.shape[0]} finite numbers")
+        self._span(0.0, self.controller.max_steps, False, np.ascontiguousarray(w))
+        return self.episode.episode_return, self.episode.record(0)
+
+    def _span(self, dbl: float, n_max: int, until_touchdown: bool,
+              frozen: np.ndarray | None) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """One action's span (`bl_span`) at `dbl`, or with the frozen BLN's own Delta bl."""
         ep, ph, c = self.episode, self.physics, self.controller
         before = ep.steps
         ep.terms[:] = 0.0
         event = bl_span(MJ_STEP, ph.model.ptr._address, ph.data.ptr._address, ph.sd, ph.ctrl,
                         ph.act_dot, ph.idx, ph.tp, ep.ts, ep.footfalls, ep.reflexes, ep.es,
                         ep.w, ep.terms, c.p, c.s, c.stm, c.act_trace, c.w, c.noise,
-                        self._sense, 0.0, c.max_steps, False, ph.muscle_id, ph.belt_id,
-                        np.ascontiguousarray(w), True)
-        self._finish(event, before)
-        return ep.episode_return, ep.record(0)
+                        self._sense, dbl, n_max, until_touchdown, ph.muscle_id, ph.belt_id,
+                        c.w if frozen is None else frozen, frozen is not None)
+        return self._finish(event, before)
 
     def _finish(self, event: int, before: int
                 ) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:

@@ -18,9 +18,8 @@ from elegant_mj.controllers import layout as L
 from elegant_mj.controllers._jit import njit
 from elegant_mj.controllers.bln import bln_drive
 from elegant_mj.controllers.stepper import controller_drive, controller_sense
-from elegant_mj.env.episode import ended, episode_update
+from elegant_mj.env.episode import ended, physics_step
 from elegant_mj.sim import sensing as S
-from elegant_mj.sim.native import call_model_data
 
 SENSE_D = 0
 """Slot of the range in strides (-1: nothing in sight) that the last sense computed."""
@@ -53,10 +52,8 @@ def bl_span(step_fn: int, m_ptr: int, d_ptr: int, sd: np.ndarray, ctrl: np.ndarr
     for _ in range(n_max):
         u = bln_drive(frozen, stm) if use_frozen else dbl
         lift = controller_drive(p, s, u, sense[SENSE_D])
-        ctrl[muscle] = lift
-        ctrl[belt] = S.belt_command(ts[S.TS_DOWN], tp)
-        call_model_data(step_fn, m_ptr, d_ptr)
-        r = episode_update(sd, act_dot, idx, tp, ts, footfalls, reflexes, es, rw, terms)
+        r = physics_step(step_fn, m_ptr, d_ptr, sd, ctrl, act_dot, idx, tp, ts, footfalls,
+                         reflexes, es, rw, terms, lift, muscle, belt)
         if r != 0:
             event = r
         sense_now(p, s, stm, trace, w, noise, sd, idx, ts, r, sense)

@@ -104,6 +104,19 @@ def episode_update(sd: np.ndarray, act_dot: np.ndarray, idx: np.ndarray, tp: np.
 
 
 @njit
+def physics_step(step_fn: int, m_ptr: int, d_ptr: int, sd: np.ndarray, ctrl: np.ndarray,
+                 act_dot: np.ndarray, idx: np.ndarray, tp: np.ndarray, ts: np.ndarray,
+                 footfalls: np.ndarray, reflexes: np.ndarray, es: np.ndarray, w: np.ndarray,
+                 terms: np.ndarray, lift: float, muscle: int, belt: int) -> int:
+    """One physics step at `lift`, in the batch loop's order: set Lift, gate the belt,
+    `mj_step`, then the monitor and reward (`episode_update`); returns the reflex event."""
+    ctrl[muscle] = lift
+    ctrl[belt] = S.belt_command(ts[S.TS_DOWN], tp)
+    call_model_data(step_fn, m_ptr, d_ptr)
+    return episode_update(sd, act_dot, idx, tp, ts, footfalls, reflexes, es, w, terms)
+
+
+@njit
 def control_step(step_fn: int, m_ptr: int, d_ptr: int, sd: np.ndarray, ctrl: np.ndarray,
                  act_dot: np.ndarray, idx: np.ndarray, tp: np.ndarray, ts: np.ndarray,
                  footfalls: np.ndarray, reflexes: np.ndarray, es: np.ndarray, w: np.ndarray,
@@ -113,10 +126,8 @@ def control_step(step_fn: int, m_ptr: int, d_ptr: int, sd: np.ndarray, ctrl: np.
     that the compiled code caches across processes."""
     event = 0
     for _ in range(n_sub):
-        ctrl[muscle] = lift
-        ctrl[belt] = S.belt_command(ts[S.TS_DOWN], tp)
-        call_model_data(step_fn, m_ptr, d_ptr)
-        r = episode_update(sd, act_dot, idx, tp, ts, footfalls, reflexes, es, w, terms)
+        r = physics_step(step_fn, m_ptr, d_ptr, sd, ctrl, act_dot, idx, tp, ts, footfalls,
+                         reflexes, es, w, terms, lift, muscle, belt)
         if r != 0:
             event = r
         if ended(ts, es):

@@ -111,14 +111,8 @@ class SteppingEnv(gym.Env[np.ndarray, np.ndarray]):
         return self._observation(), self._info(0)
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        self._check_open("step")
-        if not self._ready:
-            raise RuntimeError("call reset() before step(), and again after an episode ends")
-        a = np.asarray(action, dtype=np.float64).reshape(-1)
-        if a.size != 1 or not math.isfinite(float(a[0])):
-            raise ValueError(f"the action is one finite number, got {action!r}")
         # SB3 and others may send values just outside the box; clip as MuJoCo clamps ctrl.
-        u = min(1.0, max(-1.0, float(a[0])))
+        u = self._checked_action(action)
         lift = 0.5 * (u + 1.0) * self.lift_max
         before = self.episode.steps
         event = self.episode.step(lift, self.n_sub)
@@ -154,6 +148,17 @@ class SteppingEnv(gym.Env[np.ndarray, np.ndarray]):
                                f"(gymnasium.make)")
 
     # ---- helpers ---------------------------------------------------------------------------
+    def _checked_action(self, action: Any) -> float:
+        """The action's one number, clipped to the action space; refused before a reset."""
+        self._check_open("step")
+        if not self._ready:
+            raise RuntimeError("call reset() before step(), and again after an episode ends")
+        a = np.asarray(action, dtype=np.float64).reshape(-1)
+        if a.size != 1 or not math.isfinite(float(a[0])):
+            raise ValueError(f"the action is one finite number, got {action!r}")
+        lo, hi = float(self.action_space.low[0]), float(self.action_space.high[0])
+        return min(hi, max(lo, float(a[0])))
+
     def _on_reset(self, options: dict[str, Any]) -> None:
         """After the episode's start, before the first observation (subclasses' hook)."""
 
