@@ -114,8 +114,9 @@ def run_compare(cfg: Config, learners: Sequence[str], seeds: int, budget: int, o
         for name in learners:
             if name in TUNING:
                 chosen[name] = list(TUNING[name][best_config(tuning, name)])
+    # Seed-major: a comparison stopped early has every learner at the same number of seeds.
     specs = [_spec(cfg, name, s, budget, out / "results" / f"{name}-seed{s}.json", chosen[name])
-             for name in learners for s in settings["seeds"]]
+             for s in settings["seeds"] for name in learners]
     results = _run_all(specs, workers, "runs", progress)
     return {"results": results, "tuning": tuning, "chosen": chosen, "settings": settings}
 
