@@ -15,7 +15,7 @@ import numpy as np
 from elegant_mj.experiments.verdicts import (
     Claim,
     Th,
-    ci,
+    ci_p,
     fmt,
     share_ci,
     spearman,
@@ -52,7 +52,8 @@ def converged(results: dict[str, Any], th: Th) -> Claim:
         "trials run with learning off.",
         f"{share_ci(late)} runs still err in their last {tail} of {trials} training trials; "
         f"{s.get('post_trials')} recorded trials per run, error rate while recording "
-        f"{with_ci(rec, 'mean', 3)} (mean over runs [95% CI])", v)
+        f"{with_ci(rec, 'mean', 3)} (mean over runs [95% CI])", v, kind="universal",
+        setup=True)
 
 
 def _run_ratios(sd: np.ndarray) -> np.ndarray:
@@ -77,7 +78,7 @@ def sd_falls_near_obstacle(results: dict[str, Any], th: Th) -> Claim:
         f"Per run, SD in (0,1] S / SD in (3,4] S <= {th['dramatic']:g}. {typical_words(th)} "
         "(partly also: < 1 in a typical run).",
         f"{share_ci(dramatic)} runs fall dramatically, {sum(lower)} of {n} fall at all; ratio "
-        f"per run {with_ci(ratio)} (median [95% CI])", v)
+        f"per run {with_ci(ratio)} (median [95% CI])", v, kind="typical")
 
 
 def learned_below_unadapted(results: dict[str, Any], th: Th) -> Claim:
@@ -101,7 +102,7 @@ def learned_below_unadapted(results: dict[str, Any], th: Th) -> Claim:
         f"Per run, its SD in (0,1] S / the unadapted gait's at that height (mean over baseline "
         f"seeds) <= {th['reduce']:g}. {typical_words(th)} (partly also: < 1 in a typical run).",
         f"{share_ci(ok)} runs reduce it, {sum(below)} of {len(below)} at all; ratio per run "
-        f"{with_ci(ratios)} (median [95% CI])", v)
+        f"{with_ci(ratios)} (median [95% CI])", v, kind="typical")
 
 
 def _rho_stat(per_run: np.ndarray, heights: np.ndarray) -> Callable[..., np.ndarray]:
@@ -135,22 +136,25 @@ def sd_falls_with_size(results: dict[str, Any], th: Th) -> Claim:
             mean_sd = np.nanmean(per_run, axis=1)
     rho = spearman(heights, mean_sd)
     key = ("rho", per_run.tobytes(), heights.tobytes())
-    lo, hi = (ci([np.arange(per_run.shape[1])], _rho_stat(per_run, heights), key)
-              if math.isfinite(rho) else (math.nan, math.nan))
+    lo, hi, p = (ci_p([np.arange(per_run.shape[1])], _rho_stat(per_run, heights), key)
+                 if math.isfinite(rho) else (math.nan, math.nan, math.nan))
     reps = [spearman(heights, per_run[:, j]) for j in range(per_run.shape[1])]
     neg = [r <= th["rho"] for r in reps if math.isfinite(r)]
     if not math.isfinite(rho):
         v = "n/a"
-    elif rho <= th["rho"] and (not math.isfinite(hi) or hi < 0):
-        v = "yes"
     else:
-        v = "partly" if rho < 0 else "no"
+        v = "yes" if rho <= th["rho"] else ("partly" if rho < 0 else "no")
+    # "yes" also needs the interval below 0: its p-value, Holm-corrected over the paper's
+    # interval-based verdicts (verdicts.evaluate), must be below 0.05, else partly.
     return Claim(
         "§4.2, Fig. 6", "The uncertainty reduces with increasing object size.",
         f"Spearman correlation of height with the SD averaged over bins and seeds <= "
-        f"{th['rho']:g}, its 95% CI (seeds resampled) below 0 (partly: < 0; no: >= 0).",
+        f"{th['rho']:g}, and below 0 by its bootstrap test (seeds resampled; two-sided p "
+        f"Holm-corrected over the claims that rest on an interval, < 0.05) (partly: < 0; "
+        f"no: >= 0).",
         f"Spearman {fmt(rho)} [{fmt(lo)}, {fmt(hi)}] (95% CI); per seed replicate (seed k at every "
-        f"height) {share_ci(neg)} <= {th['rho']:g}", v)
+        f"height) {share_ci(neg)} <= {th['rho']:g}", v, kind="trend",
+        p_value=None if not math.isfinite(p) else p, cap="partly")
 
 
 def unadapted_uniform(results: dict[str, Any], th: Th) -> Claim:
@@ -178,7 +182,7 @@ def unadapted_uniform(results: dict[str, Any], th: Th) -> Claim:
         f"Unadapted (w = 0) SD, averaged over bins, runs and heights, within {tol:g} S of "
         f"0.289 (partly: {2 * tol:g}).",
         f"unadapted SD {with_ci(per_run, 'mean', 3)} S (mean over runs [95% CI]); "
-        f"{share_ci(within)} baseline runs within {tol:g} S", v)
+        f"{share_ci(within)} baseline runs within {tol:g} S", v, kind="check", setup=True)
 
 
 CLAIMS = (converged, sd_falls_near_obstacle, learned_below_unadapted, sd_falls_with_size,

@@ -9,6 +9,7 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+from elegant_mj.experiments.claim_kinds import instance, instance_words
 from elegant_mj.experiments.verdicts import (
     Claim,
     Th,
@@ -16,8 +17,6 @@ from elegant_mj.experiments.verdicts import (
     share_ci,
     typical,
     typical_words,
-    universal,
-    universal_words,
     with_ci,
 )
 
@@ -44,24 +43,34 @@ def fig3_clears(results: dict[str, Any], th: Th) -> Claim:
         "obstacle with a reflex at w = 0, those that clear it with no reflex using their "
         f"learned w. {typical_words(th)}.",
         f"{share_ci(ok)} seeds that needed adaptation clear with no reflex "
-        f"({len(_per_seed(results)) - len(rows)} needed none){s0}", v)
+        f"({len(_per_seed(results)) - len(rows)} needed none){s0}", v, kind="typical")
 
 
 def fig3_stride(results: dict[str, Any], th: Th) -> Claim:
     cut = th["short_stride"]
-    rows = [r for r in _per_seed(results)
-            if r["min_stride_before"] is not None and r["min_stride_after"] is not None]
-    ok = [r["min_stride_after"] < cut <= r["min_stride_before"] for r in rows]
-    v = typical(sum(ok), len(ok), th)
+    per = [{"seed": i, **r} for i, r in enumerate(_per_seed(results))]
+    measurable = [r for r in per
+                  if r["min_stride_before"] is not None and r["min_stride_after"] is not None]
+    needed = [r for r in measurable if r["before_reflexes"] > 0]
+    can = [r for r in needed if r["min_stride_before"] >= cut]
+    ok = [r["min_stride_after"] < cut for r in can]
+    already = [int(r["seed"]) for r in needed if r["min_stride_before"] < cut]
+    anywhere = sum(1 for r in measurable if r["min_stride_after"] < cut <= r["min_stride_before"])
     return Claim(
         "§4.1, Fig. 3", "In this instance, the stride length is reduced before stepping over "
         "the obstacle.",
-        f"The instance is typical: per seed (its first start, as above), the shortest approach "
-        f"stride is < {cut:g} S with the learned w and >= {cut:g} S with w = 0. "
-        f"{typical_words(th)}.",
-        f"{share_ci(ok)} seeds shorten a stride; shortest stride after learning "
-        f"{with_ci([r['min_stride_after'] for r in rows])} S (median [95% CI]), before "
-        f"{with_ci([r['min_stride_before'] for r in rows])} S", v)
+        f"Per seed, its first start replayed with learning off: the shortest approach stride "
+        f"is < {cut:g} S with the learned w. "
+        + instance_words(th, f"those that needed a correction (a reflex at w = 0) and whose "
+                         f"shortest stride at w = 0 was >= {cut:g} S, so that a reduction "
+                         f"can show") + ".",
+        f"{share_ci(ok)} seeds that can show it shorten a stride; "
+        f"{len(measurable) - len(needed)} needed no correction, {len(already)} already had a "
+        f"stride < {cut:g} S at w = 0 (seeds {already}), {len(per) - len(measurable)} had "
+        f"under two approach footfalls; over all {len(per)} seeds {anywhere} shorten one; "
+        f"shortest stride after learning {with_ci([r['min_stride_after'] for r in can])} S "
+        f"(median [95% CI]), before {with_ci([r['min_stride_before'] for r in can])} S",
+        instance(sum(ok), len(ok), th), kind="instance")
 
 
 def _fig4_seed(r: dict[str, Any], th: Th) -> tuple[float, float, float]:
@@ -106,14 +115,20 @@ def no_errors_after_100(results: dict[str, Any], th: Th) -> Claim:
     cut = th["about_100"]
     errs = _error_trials(results)
     last = [max(e, default=0) for e in errs]
-    late = [x > cut for x in last]
-    v = universal(sum(late), len(late), th) if trials >= cut + 10 else "n/a"
+    can = [x for x in last if x > 0] if trials >= cut + 10 else []
+    ok = [x <= cut for x in can]
+    at_end = sum(1 for x in last if x == trials)
     return Claim(
-        "§4.1", "After about 100 trials, no more mistakes are made in the gait.",
-        f"A claim about every run: a seed contradicts it when it makes a mistake (a trial with "
-        f"a reflex) after trial {cut:g}; needs >= {cut + 10:g} trials. {universal_words(th)}.",
-        f"{share_ci(late)} seeds err after trial {cut:g} of {trials}; last-error trial per "
-        f"seed {last}; median {with_ci(last, nd=1)}", v)
+        "§4.1, Fig. 5", "After about 100 trials, no more mistakes are made in the gait.",
+        f"Per seed, its last mistake (a trial with a reflex) is at trial {cut:g} or before; "
+        f"needs >= {cut + 10:g} trials. "
+        + instance_words(th, "those that make a mistake at all: a run without one shows no "
+                         "mistakes stopping") + ".",
+        f"{share_ci(ok)} seeds that err make no mistake after trial {cut:g} of {trials}; "
+        f"{len(last) - len(can) if can else 0} never erred; {at_end} of {len(last)} still err "
+        f"in their last trial; last-error trial per seed {last}; median "
+        f"{with_ci(last, nd=1)}",
+        instance(sum(ok), len(ok), th) if trials >= cut + 10 else "n/a", kind="instance")
 
 
 def performs_well_after_40(results: dict[str, Any], th: Th) -> Claim:
@@ -122,26 +137,35 @@ def performs_well_after_40(results: dict[str, Any], th: Th) -> Claim:
     rates = [sum(1 for t in e if t > first) / (trials - first) for e in _error_trials(results)] \
         if trials > first + 10 else []
     ok = [r <= th["well_rate"] + 1e-12 for r in rates]
-    v = typical(sum(ok), len(ok), th) if rates else "n/a"
+    v = instance(sum(ok), len(ok), th) if rates else "n/a"
     return Claim(
         "§4.1, Fig. 5 caption", "The algorithm performs well after about 40 training cycles.",
         f"Per seed, the share of its trials after trial {first} with a reflex <= "
-        f"{th['well_rate']:g}. {typical_words(th)}.",
+        f"{th['well_rate']:g}. "
+        + instance_words(th, f"every seed with more than {first + 10} trials can") + ".",
         f"{share_ci(ok)} seeds perform well; error rate after trial {first} per seed "
         f"{with_ci(rates, 'mean', 3)} (mean [95% CI]), worst {fmt(max(rates, default=None), 3)}",
-        v)
+        v, kind="instance")
 
 
 def few_errors(results: dict[str, Any], th: Th) -> Claim:
-    errs = [len(e) for e in _error_trials(results)]
-    ok = [e <= th["few_errors"] for e in errs]
-    v = typical(sum(ok), len(ok), th)
+    trials = int(_s1(results).get("trials", 0))
+    tail = int(th["tail"])
+    errs = _error_trials(results)
+    perfect = [e for e in errs if not any(t > trials - tail for t in e)] \
+        if trials > tail else []
+    ok = [len(e) <= th["few_errors"] for e in perfect]
+    v = instance(sum(ok), len(ok), th) if trials > tail else "n/a"
     return Claim(
-        "§4.1", "Remarkably few errors occur before the performance becomes perfect.",
-        f"Per seed, at most {th['few_errors']:g} errors (trials with a reflex) in the run. "
-        f"{typical_words(th)}.",
-        f"{share_ci(ok)} seeds make few errors; errors per seed {errs}, median "
-        f"{with_ci(errs, nd=1)}", v)
+        "§4.1, Fig. 5", "Remarkably few errors occur before the performance becomes perfect.",
+        f"Per seed, at most {th['few_errors']:g} errors (trials with a reflex) before its "
+        f"performance becomes perfect. "
+        + instance_words(th, f"those whose performance does become perfect, with no error in "
+                         f"their last {tail} trials") + ".",
+        f"{share_ci(ok)} seeds that become perfect make few errors; {len(errs) - len(perfect)} "
+        f"of {len(errs)} err in their last {tail} trials; errors per seed "
+        f"{[len(e) for e in errs]}, median {with_ci([len(e) for e in errs], nd=1)}", v,
+        kind="instance")
 
 
 CLAIMS = (fig3_clears, fig3_stride, fig4_relaxes, no_errors_after_100, performs_well_after_40,

@@ -11,7 +11,9 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+from elegant_mj.experiments.claim_kinds import instance, instance_words
 from elegant_mj.experiments.verdicts import (
+    DEFAULTS,
     Claim,
     Th,
     ci,
@@ -19,8 +21,6 @@ from elegant_mj.experiments.verdicts import (
     fmt,
     median,
     share_ci,
-    typical,
-    typical_words,
     universal,
     universal_words,
     with_ci,
@@ -59,21 +59,23 @@ def areas_at_06(results: dict[str, Any], th: Th) -> Claim:
     claim = ("Scale 0.6: fairly broad areas with no correction, centred about weight indices "
              "5, 15 and 25.")
     crit = (f"Per 0.6 seed: a broad area in each of the 3 windows (5, 15, 25) and near-zero "
-            f"cells more frequent inside the windows than outside. {typical_words(th)} (partly "
-            f"also: >= 2 of 3 windows in a typical seed). {_defs(th)}.")
+            f"cells more frequent inside the windows than outside. "
+            f"{instance_words(th, 'those whose weights learned at all (not all zero)')} "
+            f"(partly also: >= 2 of 3 windows in that share). {_defs(th)}.")
     if a is None or a["seeds_all_zero"] == len(a["w_per_seed"]):
-        return Claim("§4.3, Fig. 7A", claim, crit, "n/a (no 0.6 run learned)", "n/a")
-    zs = _zones(a, th)
+        return Claim("§4.3, Fig. 7A", claim, crit, "n/a (no 0.6 run learned)", "n/a",
+                     kind="instance")
+    zs = [z for z in _zones(a, th) if not z["all_zero"]]
     full = [z["broad_areas"] == 3 and z["concentration"] > 0 for z in zs]
     two = [z["broad_areas"] >= 2 and z["concentration"] > 0 for z in zs]
-    v = typical(sum(full), len(zs), th)
-    if v == "no" and typical(sum(two), len(zs), th) == "yes":
+    v = instance(sum(full), len(zs), th)
+    if v == "no" and instance(sum(two), len(zs), th) == "yes":
         v = "partly"
     return Claim(
         "§4.3, Fig. 7A", claim, crit,
-        f"{share_ci(full)} seeds have all 3 areas, {sum(two)} at least 2; broad areas per "
-        f"seed {[z['broad_areas'] for z in zs]}; near-zero share inside - outside "
-        f"{with_ci([z['concentration'] for z in zs])} (median [95% CI])", v)
+        f"{share_ci(full)} seeds that learned have all 3 areas, {sum(two)} at least 2; broad "
+        f"areas per seed {[z['broad_areas'] for z in zs]}; near-zero share inside - outside "
+        f"{with_ci([z['concentration'] for z in zs])} (median [95% CI])", v, kind="instance")
 
 
 def _diff_ci(a: list[int], b: list[int]) -> str:
@@ -86,72 +88,89 @@ def _diff_ci(a: list[int], b: list[int]) -> str:
     return f"{d:+.1f} [{fmt(lo, 1)}, {fmt(hi, 1)}]"
 
 
+_PAIRS = ("seeds k whose 0.6 run has a zero area to lose (>= 1 broad area) and whose {} run "
+          "learned; each is compared with its own 0.6 run (the same seed's starts)")
+
+
+def _pairs(a: dict[str, Any], b: dict[str, Any], th: Th
+           ) -> list[tuple[dict[str, Any], dict[str, Any]]]:
+    return [(za, zb) for za, zb in zip(_zones(a, th), _zones(b, th), strict=False)
+            if za["broad_areas"] >= 1 and not za["all_zero"] and not zb["all_zero"]]
+
+
 def decreased_at_11(results: dict[str, Any], th: Th) -> Claim:
     a, b = _scale(results, 0.6), _scale(results, 1.1)
     keep = int(th["slight_keep"])
     claim = "Scale 1.1: these areas have decreased slightly."
-    crit = (f"Fewer near-zero cells in the windows at 1.1 than at 0.6 (medians over seeds), "
-            f"while a typical 1.1 seed keeps >= {keep} of the 3 broad areas (partly: it keeps "
-            f"1, more than slightly; no: none left, or not fewer). {_defs(th)}.")
+    crit = (f"Per seed: fewer near-zero cells in the windows at 1.1 than in its 0.6 run, while "
+            f"it keeps >= {keep} of the 3 broad areas. {instance_words(th, _PAIRS.format('1.1'))}"
+            f" (partly also: fewer and >= 1 area kept, more than slightly, in that share). "
+            f"{_defs(th)}.")
     if a is None or b is None:
-        return Claim("§4.3, Fig. 7B", claim, crit, "n/a", "n/a")
+        return Claim("§4.3, Fig. 7B", claim, crit, "n/a", "n/a", kind="instance")
+    pairs = _pairs(a, b, th)
+    fewer = [zb["near_zero_in_windows"] < za["near_zero_in_windows"] for za, zb in pairs]
+    slight = [f and zb["broad_areas"] >= keep for f, (_, zb) in zip(fewer, pairs, strict=True)]
+    some = [f and zb["broad_areas"] >= 1 for f, (_, zb) in zip(fewer, pairs, strict=True)]
+    v = instance(sum(slight), len(pairs), th)
+    if v == "no" and instance(sum(some), len(pairs), th) == "yes":
+        v = "partly"
     za, zb = _zones(a, th), _zones(b, th)
-    na, nb = float(np.median(_nz(za))), float(np.median(_nz(zb)))
-    broad_b = float(np.median([z["broad_areas"] for z in zb]))
-    if nb >= na:
-        v = "no"
-    else:
-        v = "yes" if broad_b >= keep else ("partly" if broad_b >= 1 else "no")
-    kept = [z["broad_areas"] >= keep for z in zb]
-    none = sum(1 for z in zb if z["broad_areas"] == 0)
+    none = sum(1 for _, z in pairs if z["broad_areas"] == 0)
     return Claim(
         "§4.3, Fig. 7B", claim, crit,
-        f"{share_ci(kept)} 1.1 seeds keep >= {keep} broad areas, {none} keep none; near-zero "
-        f"cells in windows: 0.6 {with_ci(_nz(za), nd=1)} -> 1.1 {with_ci(_nz(zb), nd=1)} "
-        f"(medians [95% CI]), change {_diff_ci(_nz(za), _nz(zb))}", v)
+        f"{share_ci(slight)} seeds that can show it decrease slightly, keeping >= {keep} broad "
+        f"areas; {sum(some)} decrease keeping >= 1, {none} keep none; near-zero cells in "
+        f"windows: 0.6 {with_ci(_nz(za), nd=1)} -> 1.1 {with_ci(_nz(zb), nd=1)} (medians "
+        f"[95% CI]), change {_diff_ci(_nz(za), _nz(zb))}", v, kind="instance")
 
 
 def gone_at_14(results: dict[str, Any], th: Th) -> Claim:
     a, b, c = (_scale(results, x) for x in (0.6, 1.1, 1.4))
     claim = "Scale 1.4: these areas have disappeared."
-    crit = (f"Per 1.4 seed: no broad area. {typical_words(th)}; yes and partly also need fewer "
-            f"near-zero cells in the windows at 1.4 than at 0.6, and yes no more than at 1.1 "
-            f"(a trend with size; medians over seeds). {_defs(th)}.")
+    crit = (f"Per seed: no broad area left at 1.4. {instance_words(th, _PAIRS.format('1.4'))}. "
+            f"The trend over sizes (near-zero cells at 0.6, 1.1, 1.4) is reported, not graded: "
+            f"the paper's sentence is about the 1.4 panel. {_defs(th)}.")
     if a is None or c is None:
-        return Claim("§4.3, Fig. 7C", claim, crit, "n/a", "n/a")
+        return Claim("§4.3, Fig. 7C", claim, crit, "n/a", "n/a", kind="instance")
+    pairs = _pairs(a, c, th)
+    gone = [zc["broad_areas"] == 0 for _, zc in pairs]
     za, zc = _zones(a, th), _zones(c, th)
     zb = _zones(b, th) if b is not None else None
-    na, nc = float(np.median(_nz(za))), float(np.median(_nz(zc)))
-    nb = float(np.median(_nz(zb))) if zb is not None else None
-    gone = [z["broad_areas"] == 0 for z in zc]
-    v = typical(sum(gone), len(gone), th)
-    if nc >= na:
-        v = "no"
-    elif v == "yes" and nb is not None and nc > nb:
-        v = "partly"  # gone, but 1.4 keeps more near-zero cells than 1.1: no trend with size
     return Claim(
         "§4.3, Fig. 7C", claim, crit,
-        f"{share_ci(gone)} 1.4 seeds have no broad area; broad areas per seed "
-        f"{[z['broad_areas'] for z in zc]}; near-zero cells in windows (medians [95% CI]): 0.6 "
-        f"{with_ci(_nz(za), nd=1)}, 1.1 {'n/a' if zb is None else with_ci(_nz(zb), nd=1)}, "
-        f"1.4 {with_ci(_nz(zc), nd=1)}", v)
+        f"{share_ci(gone)} seeds that can show it have no broad area at 1.4; broad areas per "
+        f"seed {[z['broad_areas'] for z in zc]}; near-zero cells in windows (medians [95% CI]): "
+        f"0.6 {with_ci(_nz(za), nd=1)}, 1.1 {'n/a' if zb is None else with_ci(_nz(zb), nd=1)}, "
+        f"1.4 {with_ci(_nz(zc), nd=1)}", instance(sum(gone), len(gone), th), kind="instance")
+
+
+_TAIL = int(DEFAULTS["tail"])
+FROZEN_MIN = 200
+"""Frozen test trials a seed must pass without error to count as a perfect solution."""
 
 
 def never_perfect_at_14(results: dict[str, Any], th: Th) -> Claim:
     c = _scale(results, 1.4)
-    tail = int(th["tail"])
     claim = "At scale 1.4 no solution with perfect performance is found."
-    crit = (f"A claim about every run: a 1.4 seed contradicts it when it makes no error in its "
-            f"last {tail} trials. {universal_words(th)}.")
-    if c is None or int(c["trials"]) < tail:
-        return Claim("§4.3", claim, crit, "n/a", "n/a")
-    errs = _tail_errors(c, tail)
+    frozen = (c or {}).get("frozen")
+    n = int(frozen["trials"]) if frozen else 0
+    crit = (f"A claim about every run, judged on a frozen test: after training, the learned w "
+            f"runs >= {FROZEN_MIN} trials with learning off (starts from seeds disjoint from "
+            f"training); a 1.4 seed contradicts it when it makes no error in them (a perfect "
+            f"solution). {universal_words(th)}.")
+    if c is None or not frozen:
+        return Claim("§4.3", claim, crit, "n/a (no frozen test)", "n/a", kind="universal")
+    errs = [int(x) for x in frozen["errors_per_seed"]]
     perfect = [e == 0 for e in errs]
+    v = universal(sum(perfect), len(perfect), th) if n >= FROZEN_MIN else "n/a"
+    short = "" if n >= FROZEN_MIN else f" (fewer than the {FROZEN_MIN} the test needs)"
     return Claim(
         "§4.3", claim, crit,
-        f"{share_ci(perfect)} 1.4 seeds contradict it, error-free in their last {tail} of "
-        f"{c['trials']} trials; errors there per seed {errs}",
-        universal(sum(perfect), len(perfect), th))
+        f"{share_ci(perfect)} 1.4 seeds contradict it, error-free in {n} frozen trials after "
+        f"{c['trials']} training trials{short}; frozen errors per seed {errs}; errors in the "
+        f"last {_TAIL} training trials per seed {_tail_errors(c, _TAIL)}", v,
+        kind="universal")
 
 
 def perfect_when_small(results: dict[str, Any], th: Th) -> Claim:
@@ -162,14 +181,14 @@ def perfect_when_small(results: dict[str, Any], th: Th) -> Claim:
     crit = (f"A claim about every run: a 0.6 or 1.1 seed contradicts it when it errs in its last "
             f"{tail} trials. {universal_words(th)}.")
     if not small:
-        return Claim("§4.3 (implied)", claim, crit, "n/a", "n/a")
+        return Claim("§4.3 (implied)", claim, crit, "n/a", "n/a", kind="universal", setup=True)
     per = {x["scale"]: _tail_errors(x, tail) for x in small}
     bad = [e > 0 for errs in per.values() for e in errs]
     txt = "; ".join(f"{sc}: errors per seed {errs}" for sc, errs in per.items())
     return Claim("§4.3 (implied)", claim, crit,
                  f"{share_ci(bad)} seeds contradict it, erring in their last {tail} trials; "
                  f"{txt}",
-                 universal(sum(bad), len(bad), th))
+                 universal(sum(bad), len(bad), th), kind="universal", setup=True)
 
 
 CLAIMS = (areas_at_06, decreased_at_11, gone_at_14, never_perfect_at_14, perfect_when_small)

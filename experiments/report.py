@@ -17,8 +17,9 @@ from typing import Any
 from elegant_mj.experiments import claims_footsteps, claims_learning, claims_weights
 from elegant_mj.experiments.verdicts import THRESHOLDS, Claim, evaluate
 
-__all__ = ["Claim", "all_claims", "claims_table", "sensitivity_table", "summary_table",
-           "tally", "thresholds_table", "to_html", "to_markdown", "training_length_table"]
+__all__ = ["Claim", "all_claims", "claims_table", "paper_claims", "sensitivity_table",
+           "setup_table", "summary_table", "tally", "thresholds_table", "to_html",
+           "to_markdown", "training_length_table"]
 
 
 def all_claims(results: dict[str, Any], sensitivity: bool = True) -> list[Claim]:
@@ -145,20 +146,35 @@ def _short(claim: str, n: int = 60) -> str:
     return claim if len(claim) <= n else claim[: n - 1].rstrip() + "…"
 
 
+def paper_claims(claims: list[Claim]) -> list[Claim]:
+    """The paper's own claims, the ones a tally counts (not the checks of the set-up)."""
+    return [c for c in claims if not c.setup]
+
+
 def claims_table(claims: list[Claim]) -> Block:
-    return table(["section", "claim (paper)", "our criterion",
+    """The paper's claims (the checks of the set-up are in `setup_table`)."""
+    return table(["section", "claim (paper)", "kind", "our criterion",
                   "measured here (per seed; [95% bootstrap CI over seeds])", "holds",
                   "thresholds varied"],
-                 [[c.section, c.claim, c.criterion, c.measured, c.verdict, c.robustness()]
-                  for c in claims])
+                 [[c.section, c.claim, c.kind, c.criterion, c.measured, c.verdict,
+                   c.robustness()] for c in paper_claims(claims)])
+
+
+def setup_table(claims: list[Claim]) -> Block:
+    """Rows that are not the paper's claims: a premise of its protocol, a check of this
+    project's set-up, an implication. Graded like the claims, never counted with them."""
+    return table(["section", "check", "kind", "our criterion", "measured here", "holds",
+                  "thresholds varied"],
+                 [[c.section, c.claim, c.kind, c.criterion, c.measured, c.verdict,
+                   c.robustness()] for c in claims if c.setup])
 
 
 def summary_table(claims: list[Claim]) -> Block:
-    """The claims table in short: each claim, the first clause of what was measured (the
-    per-seed evidence), the verdict and whether it is fragile."""
+    """The claims table in short: each paper claim, the first clause of what was measured
+    (the per-seed evidence), the verdict and whether it is fragile."""
     return table(["paper claim", "measured (per seed)", "holds", "thresholds varied"],
                  [[f"{c.section}: {c.claim}", c.measured.split("; ")[0], c.verdict,
-                   c.robustness().split(":")[0]] for c in claims])
+                   c.robustness().split(":")[0]] for c in paper_claims(claims)])
 
 
 def thresholds_table() -> Block:

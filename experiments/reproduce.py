@@ -99,12 +99,12 @@ def reproduce(cfg: Config, out: Path, full: bool = False, workers: int | None = 
                                           "weights_size"))
     p2 = E2.plan(c2, d2, z2["seeds"], z2["heights"], z2["post_trials"], z2["baseline_trials"],
                  z2["baseline_seeds"])
-    p3 = E3.plan(c3, d3, z3["seeds"], z3["scales"], z3.get("snapshots", []))
+    p3 = E3.plan(c3, d3, z3["seeds"], z3["scales"], z3.get("snapshots", []),
+                 z3.get("frozen_trials", 0))
     specs = E1.seed_specs(c1, d1, z1["seeds"]) + E2.all_specs(p2) + E3.all_specs(p3)
     n_todo = sum(1 for u in specs if not (resume and is_finished(u)))
     # Longest runs first, so that the pool does not end waiting on one long straggler.
-    by_cost = sorted(specs, key=lambda u: u["config"]["run"]["trials"] + u["post_trials"],
-                     reverse=True)
+    by_cost = sorted(specs, key=unit_cost, reverse=True)
     timings: list[dict[str, Any]] = []
     batch_start = time.time()
     prefetch = Prefetch()
@@ -164,3 +164,10 @@ def reproduce(cfg: Config, out: Path, full: bool = False, workers: int | None = 
         print(f"reproduce: {len(specs)} learning runs ({n_todo} run now), {wall:.0f} s; "
               f"report in {out / 'REPORT.md'}")
     return results
+
+
+def unit_cost(u: dict[str, Any]) -> int:
+    """A unit's trials: training, recording and frozen tests."""
+    frozen = u.get("frozen")
+    tests = int(frozen["trials"]) * (len(u.get("snapshots", [])) + 1) if frozen else 0
+    return int(u["config"]["run"]["trials"]) + int(u["post_trials"]) + tests

@@ -24,8 +24,8 @@ def report_blocks(results: dict[str, Any], claims: list[R.Claim],
                   config_toml: str) -> list[R.Block]:
     s1, s2, s3 = (results[k] for k in ("quick_learning", "footstep_variance", "weights_size"))
     sz = results["sizes"]
-    verdicts = [c.verdict for c in claims]
-    counts = R.tally(verdicts, sum(c.fragile for c in claims))
+    paper = R.paper_claims(claims)
+    counts = R.tally([c.verdict for c in paper], sum(c.fragile for c in paper))
     e1, e2, e3 = DIRS["quick_learning"], DIRS["footstep_variance"], DIRS["weights_size"]
     lengths = results.get("training_length", [])
     b: list[R.Block] = [
@@ -37,15 +37,27 @@ def report_blocks(results: dict[str, Any], claims: list[R.Claim],
         R.heading("Claims table"),
         R.para(f"Each claim of the paper's §4.1-4.3, how we test it, what we measured, and "
                f"whether it holds: **{counts}**. The criteria are our reading of the paper's "
-               f"words and are graded on seeds: a claim about every run (\"no more mistakes\", "
-               f"\"no perfect solution\") is contradicted by each seed that breaks it, a claim "
-               f"about typical behaviour needs most seeds. Intervals are 95% percentile-"
-               f"bootstrap CIs over seeds (scipy.stats.bootstrap, 2000 resamples). The last "
-               f"column says whether the verdict survives every value of each threshold's "
-               f"range (tables below); \"fragile\" names the values at which it changes."),
+               f"words and are graded on seeds, by the claim's kind: a *universal* claim (\"no "
+               f"perfect solution\") is contradicted by each seed that breaks it; a *typical* "
+               f"one (\"a typical encounter\") needs most seeds; an *instance* claim, about "
+               f"the single run a figure shows (Figs 3, 5 and 7), needs a share of the seeds "
+               f"that can show it, and its criterion says how those seeds were chosen. "
+               f"Intervals are 95% percentile-bootstrap CIs over seeds (scipy.stats.bootstrap, "
+               f"2000 resamples); a verdict that rests on one (the size trend) is corrected "
+               f"for the number of such verdicts among the paper's claims (Holm's step-down, "
+               f"family-wise 0.05). The last column says whether the verdict survives every "
+               f"value of each threshold's range (tables below); \"fragile\" names the "
+               f"values at which it changes."),
         R.claims_table(claims),
+        R.heading("Checks of the set-up"),
+        R.para("Rows that are not claims of the paper, graded the same way and not counted in "
+               "the tally: a premise of its protocol (§4.2's recording after convergence), a "
+               "check of this project's set-up (MODEL.md §6's unadapted SD) and an "
+               "implication the paper does not state."),
+        R.setup_table(claims),
         R.heading("Summary"),
-        R.para(f"The claims table in short ({counts}); the README quotes it."),
+        R.para(f"The claims table in short ({counts}); the checks of the set-up are not "
+               f"counted; the README quotes it."),
         R.summary_table(claims),
         R.heading("Thresholds"),
         R.para("Every free constant a verdict compares with, its default and the range tried "

@@ -21,7 +21,11 @@ QUICK: dict[str, dict[str, Any]] = {
     "footstep_variance": {"seeds": 2, "trials": 100, "post_trials": 40,
                           "heights": [0.2, 0.6, 1.0, 1.4],
                           "baseline_trials": 40, "baseline_seeds": 1},
-    "weights_size": {"seeds": 2, "trials": 120, "scales": [0.6, 1.1, 1.4], "snapshots": [60]},
+    # 40 frozen test trials: fewer than the 200 the "no perfect solution" claim needs, so
+    # the quick run shows its numbers but grades it n/a (200 would add a quarter to its
+    # physics).
+    "weights_size": {"seeds": 2, "trials": 120, "scales": [0.6, 1.1, 1.4], "snapshots": [60],
+                     "frozen_trials": 40},
 }
 FULL: dict[str, dict[str, Any]] = {
     # 20 seeds: one seed is a 5% step in a share of seeds, so that the claims about every run
@@ -35,8 +39,10 @@ FULL: dict[str, dict[str, Any]] = {
                           "baseline_trials": 200, "baseline_seeds": 2},
     # 10 seeds per scale; 600 trials with snapshots after 150 and 300: the 1.1 and 1.4 verdicts
     # disagree with the paper, and the snapshots say whether that depends on training length.
+    # After each length, every 1.4 run takes 200 frozen test trials (learning off) for "no
+    # solution with perfect performance".
     "weights_size": {"seeds": 10, "trials": 600, "scales": [0.6, 1.1, 1.4],
-                     "snapshots": [150, 300]},
+                     "snapshots": [150, 300], "frozen_trials": 200},
 }
 SIZES_ENV = "ELEGANT_MJ_REPRODUCE_SIZES"
 """JSON overrides of the sizes, e.g. '{"quick_learning": {"seeds": 2}}' (for tests and for
@@ -45,7 +51,8 @@ trying other sizes from the command line; they are recorded in results.json and 
 EXP1_SCALE = 1.2
 DIRS = {"quick_learning": "exp1_quick_learning", "footstep_variance": "exp2_footstep_variance",
         "weights_size": "exp3_weights_vs_size"}
-_INT_KEYS = ("seeds", "trials", "post_trials", "baseline_trials", "baseline_seeds")
+_INT_KEYS = ("seeds", "trials", "post_trials", "baseline_trials", "baseline_seeds",
+             "frozen_trials")
 
 
 def resolve_sizes(full: bool, sizes: dict[str, dict[str, Any]] | None = None) -> dict[str, Any]:

@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from elegant_mj.config import PRESETS, Config, merge_dict, set_value, to_dict, validate
+from elegant_mj.errors import SimulationError
 from elegant_mj.files import remove, save_npy, write_text_atomic
 from elegant_mj.sim.runner import RUN_FILES
 
@@ -47,10 +48,55 @@ def is_finished(spec: dict[str, Any]) -> bool:
     if not isinstance(done, dict):
         return False
     snaps = spec.get("snapshots", [])
+    frozen = spec.get("frozen")
     return (done.get("config") == spec["config"]
             and done.get("post_trials") == spec["post_trials"]
             and done.get("snapshots", []) == snaps
-            and all((p.parent / _snapshot(t)).exists() for t in snaps))
+            and done.get("frozen") == frozen
+            and all((p.parent / _snapshot(t)).exists() for t in snaps)
+            and all((p.parent / frozen_name(t)).exists()
+                    for t in (frozen_lengths(spec) if frozen else ())))
+
+
+FROZEN_SEED_OFFSET = 5_000_011
+"""The frozen test's starts (and any noise or course draws) come from seed + this: a stream of
+its own, disjoint from every training run's (seeds 0..N-1) and from Experiment 2's recording
+(seed + 1_000_003), and the same after every training length, so that lengths compare on
+one test."""
+
+
+def frozen_name(trials: int) -> str:
+    """The frozen test's trials after `trials` training trials (spec "frozen")."""
+    return f"frozen-at-{trials:04d}.jsonl"
+
+
+def frozen_lengths(spec: dict[str, Any]) -> list[int]:
+    """The training lengths after which a unit with a frozen test runs it: every snapshot and
+    the end of training."""
+    return [*(int(t) for t in spec.get("snapshots", [])), int(spec["config"]["run"]["trials"])]
+
+
+def frozen_replay(cfg: Config, cal: Any, weights: Any, n: int, seed: int,
+                  first_trial: int = 0) -> list[dict[str, Any]]:
+    """`n` trials with learning off from `weights`: trial i starts at
+    d0_for_trial(cfg, seed, i), and the stepper's per-trial draws count from `first_trial`.
+    Returns their trials.jsonl records. The weights are not changed (learning off): checked
+    after the trials, since a test that learned would not be a test of `weights`."""
+    import numpy as np
+
+    from elegant_mj.sim.calibration import params_for
+    from elegant_mj.sim.trial import d0_for_trial
+    from elegant_mj.sim.world import make_runner
+
+    params = params_for(cfg, cal)
+    params.learn = False
+    w0 = np.array(weights, dtype=float, copy=True)
+    runner = make_runner(cfg, params, weights=weights, seed=seed)
+    runner.stepper.trials_started = first_trial
+    records = [runner.run(d0_for_trial(cfg, seed, i)).record(i + 1) for i in range(n)]
+    if not np.array_equal(runner.weights, w0):
+        raise SimulationError("the frozen trials changed the weights: learning was not off")
+    return records
 
 
 def _snapshot(trials: int) -> str:
@@ -103,9 +149,7 @@ def run_unit(spec: dict[str, Any]) -> dict[str, Any]:
 
     from elegant_mj.logs.run_logger import optional_logger
     from elegant_mj.sim.runner import learn
-    from elegant_mj.sim.trial import d0_for_trial
     from elegant_mj.sim.warm_up import prepare_loop
-    from elegant_mj.sim.world import make_runner
 
     t_start = time.time()
     t0 = time.perf_counter()
@@ -131,25 +175,26 @@ def run_unit(spec: dict[str, Any]) -> dict[str, Any]:
         summary = learn(cfg, out, resume=False, on_trial=keep_snapshot, calibration=cal)
     result: dict[str, Any] = {"name": spec["name"], "summary": summary.to_dict()}
     n_post = int(spec.get("post_trials", 0))
-    lines: list[str] = []
+    records: list[dict[str, Any]] = []
     if n_post:
-        from elegant_mj.sim.calibration import params_for
-
-        w = np.load(out / "weights.npy")
-        params = params_for(cfg, cal)
-        params.learn = False
-        runner = make_runner(cfg, params, weights=w, seed=cfg.run.seed + 1_000_003)
-        runner.stepper.trials_started = cfg.run.trials
-        for i in range(n_post):
-            res = runner.run(d0_for_trial(cfg, cfg.run.seed + 1_000_003, i))
-            lines.append(json.dumps(res.record(i + 1)))
-        write_text_atomic(out / "post.jsonl", "\n".join(lines) + "\n")
+        records = frozen_replay(cfg, cal, np.load(out / "weights.npy"), n_post,
+                                cfg.run.seed + 1_000_003, first_trial=cfg.run.trials)
+        write_text_atomic(out / "post.jsonl", "".join(json.dumps(r) + "\n" for r in records))
+    frozen = spec.get("frozen")
+    if frozen:
+        for t in frozen_lengths(spec):
+            w = np.load(out / ("weights.npy" if t == cfg.run.trials else _snapshot(t)))
+            test = frozen_replay(cfg, cal, w, int(frozen["trials"]),
+                                 cfg.run.seed + FROZEN_SEED_OFFSET)
+            write_text_atomic(out / frozen_name(t), "".join(json.dumps(r) + "\n" for r in test))
+            records += test
+        result["frozen"] = frozen
     result["config"] = spec["config"]
     result["post_trials"] = n_post
     if snaps:
         result["snapshots"] = snaps
     write_text_atomic(out / "unit.json", json.dumps(result, indent=2))
-    post_steps = sum(json.loads(x)["physics_steps"] for x in lines)
+    post_steps = sum(int(r["physics_steps"]) for r in records)
     result["timing"] = {"start": t_start, "end": time.time(), "pid": os.getpid(),
                         "host": socket.gethostname(), "calibration_s": round(t_cal, 4),
                         "compile_s": round(t_ready, 4),
@@ -182,7 +227,7 @@ def clear_stale(spec: dict[str, Any], resume: bool) -> None:
             return  # the same run, maybe extended: `learn` checks and continues it
     for name in _RUN_FILES:
         remove(d / name)
-    for snap in d.glob("weights-at-*.npy"):
+    for snap in (*d.glob("weights-at-*.npy"), *d.glob("frozen-at-*.jsonl")):
         remove(snap)
 
 

@@ -5,11 +5,16 @@ the machinery knows which constants a verdict depends on; `evaluate` grades each
 default thresholds, then again under each value of each constant's stated range, one at a
 time, and marks a verdict that changes "fragile".
 
-Two shapes of claim recur, and each is graded on seeds, never on a median:
-- *universal* ("no more mistakes", "no perfect solution is found"): yes when no seed
-  contradicts it, partly when at most a share `few` of the seeds do, no otherwise;
-- *typical* ("a typical encounter", "performs well"): yes when a share `typical` of the seeds
-  show it, partly when a share `partly_share` (half) do, no otherwise.
+Three kinds of claim recur (experiments/claim_kinds.py), each graded on seeds, never on a
+median:
+- *universal* ("no perfect solution is found"): yes when no seed contradicts it, partly when
+  at most a share `few` of the seeds do, no otherwise;
+- *typical* ("a typical encounter"): yes when a share `typical` of the seeds show it, partly
+  when a share `partly_share` (half) do, no otherwise;
+- *instance* ("In this instance...", the single run of Figs 3, 5 and 7): yes when a share
+  `instance` of the seeds that can show it do (claim_kinds.instance).
+A verdict that rests on a confidence interval is corrected for the number of such verdicts
+among the paper's claims (Holm) in `evaluate`.
 """
 
 from __future__ import annotations
@@ -20,12 +25,16 @@ from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
+from elegant_mj.experiments.claim_kinds import ALPHA, capped, holm
 from scipy import stats
 
 VERDICTS = ("yes", "partly", "no")
 
 # name: (default, range tried, what it is). Every number a verdict compares with is here.
 THRESHOLDS: dict[str, tuple[float, tuple[float, ...], str]] = {
+    "instance": (0.5, (0.33, 0.5, 0.67),
+                 "share of the seeds that can show a figure's instance that makes it "
+                 "representative"),
     "typical": (0.75, (0.67, 0.75, 0.8, 0.9),
                 "share of seeds that makes a behaviour typical"),
     "partly_share": (0.5, (0.4, 0.5, 0.6),
@@ -76,6 +85,17 @@ class Claim:
     verdict: str
     sensitivity: dict[str, list[list[Any]]] = field(default_factory=dict)
     fragile: bool = False
+    kind: str = "typical"
+    """instance, typical, universal or trend (experiments/claim_kinds.py)."""
+    setup: bool = False
+    """Not a claim of the paper (a premise of its protocol, a check of our set-up, an
+    implication): shown in the set-up table, not counted in the tally."""
+    p_value: float | None = None
+    """The p-value of the interval the verdict rests on, if it rests on one."""
+    p_holm: float | None = None
+    """That p-value Holm-corrected for the paper's claims that rest on intervals."""
+    cap: str | None = None
+    """What the verdict falls to when the corrected test is not significant."""
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -110,10 +130,30 @@ def evaluate(fns: Sequence[ClaimFn], results: dict[str, Any],
                 rows = [[v, fn(results, Th({**base, key: v})).verdict]
                         for v in THRESHOLDS[key][1]]
                 c.sensitivity[key] = rows
-            c.fragile = any(v != c.verdict and v != "n/a"
-                            for rows in c.sensitivity.values() for _, v in rows)
         out.append(c)
+    _correct(out)
+    for c in out:
+        c.fragile = any(v != c.verdict and v != "n/a"
+                        for rows in c.sensitivity.values() for _, v in rows)
     return out
+
+
+def _correct(claims: list[Claim]) -> None:
+    """Holm over the paper's claims whose verdict rests on an interval: each such verdict
+    (and its re-grades under other thresholds) falls to its `cap` unless its corrected
+    p-value is below ALPHA."""
+    family = [c for c in claims if not c.setup and c.p_value is not None
+              and math.isfinite(c.p_value)]
+    for c, adj in zip(family, holm([c.p_value for c in family]), strict=True):
+        c.p_holm = adj
+        c.measured += (f"; Holm: p {c.p_value:.3g} -> {adj:.3g} over {len(family)} "
+                       f"interval-based verdict(s), significant at {ALPHA:g}: "
+                       f"{'yes' if adj < ALPHA else 'no'}")
+        if adj >= ALPHA:
+            c.verdict = capped(c.verdict, c.cap)
+            for rows in c.sensitivity.values():
+                for row in rows:
+                    row[1] = capped(row[1], c.cap)
 
 
 # ---- grading on seeds ---------------------------------------------------------------------
@@ -148,7 +188,7 @@ def typical_words(th: Th) -> str:
 # ---- 95% bootstrap confidence intervals over seeds ---------------------------------------
 
 N_RESAMPLES = 2000
-_CI_CACHE: dict[tuple[Any, ...], tuple[float, float]] = {}
+_CI_CACHE: dict[tuple[Any, ...], tuple[float, float, np.ndarray | None]] = {}
 
 
 def ci(samples: Sequence[Any], statistic: Callable[..., Any],
@@ -157,20 +197,42 @@ def ci(samples: Sequence[Any], statistic: Callable[..., Any],
     sample), seeded so that a report is reproducible byte for byte. (nan, nan) when a sample
     has fewer than 2 seeds. `name` and the samples key a cache (sensitivity re-grades reuse
     intervals), so `name` must hold whatever else `statistic` reads."""
+    lo, hi, _ = _bootstrap(samples, statistic, name)
+    return lo, hi
+
+
+def ci_p(samples: Sequence[Any], statistic: Callable[..., Any], name: Hashable,
+         null: float = 0.0) -> tuple[float, float, float]:
+    """`ci` and the two-sided bootstrap p-value of `null` from the same resamples
+    (claim_kinds.bootstrap_p): nan without an interval, 0 or 1 when every seed agrees."""
+    from elegant_mj.experiments.claim_kinds import bootstrap_p
+
+    lo, hi, dist = _bootstrap(samples, statistic, name)
+    if dist is None:
+        p = math.nan if not math.isfinite(lo) else (1.0 if lo <= null <= hi else 0.0)
+    else:
+        p = bootstrap_p(dist, null)
+    return lo, hi, p
+
+
+def _bootstrap(samples: Sequence[Any], statistic: Callable[..., Any],
+               name: Hashable) -> tuple[float, float, np.ndarray | None]:
     arrs = [np.asarray(s, dtype=float) for s in samples]
     key = (name, *(a.shape for a in arrs), *(a.tobytes() for a in arrs))
     if key in _CI_CACHE:
         return _CI_CACHE[key]
+    res: tuple[float, float, np.ndarray | None]
     if any(a.shape[-1] < 2 for a in arrs):
-        res = (math.nan, math.nan)
+        res = (math.nan, math.nan, None)
     elif all(np.all(a == a.reshape(-1)[0]) for a in arrs) and len(arrs) == 1:
         v = float(statistic(*arrs, axis=-1))
-        res = (v, v)  # every seed the same: no spread to resample
+        res = (v, v, None)  # every seed the same: no spread to resample
     else:
         r = stats.bootstrap(tuple(arrs), statistic, n_resamples=N_RESAMPLES,
                             confidence_level=0.95, method="percentile", vectorized=True,
                             paired=False, rng=np.random.default_rng(20260101))
-        res = (float(r.confidence_interval.low), float(r.confidence_interval.high))
+        res = (float(r.confidence_interval.low), float(r.confidence_interval.high),
+               np.asarray(r.bootstrap_distribution))
     _CI_CACHE[key] = res
     return res
 

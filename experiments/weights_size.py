@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 from elegant_mj.experiments.batch import run_units
 from elegant_mj.experiments.lazy import plt
-from elegant_mj.experiments.units import unit_spec
+from elegant_mj.experiments.units import frozen_name, unit_spec
 from elegant_mj.experiments.zones import BROAD_RUN, CENTRES, HALF_WINDOW, ZERO_W, zero_zones
 
 from elegant_mj.config import Config, save_toml
@@ -29,6 +29,9 @@ from elegant_mj.sim.calibration import calibrate
 SCALES = (0.6, 1.1, 1.4)
 TAIL = 50
 """Trials at the end of a run in which "perfect performance" (no error) is judged."""
+FROZEN_SCALES = (1.4,)
+"""The scales whose runs take the frozen test after each training length: the one the
+paper's "no solution with perfect performance" is about."""
 CRITERION = {"zero_w": ZERO_W, "centres": list(CENTRES), "half_window": HALF_WINDOW,
              "broad_run": BROAD_RUN, "tail": TAIL}
 __all__ = ["BROAD_RUN", "CENTRES", "HALF_WINDOW", "ZERO_W", "analyse", "plan", "run",
@@ -41,7 +44,11 @@ def snapshot_name(trials: int) -> str:
 
 def plan(cfg: Config, out: Path, seeds: int,
          scales: list[float] | tuple[float, ...] = SCALES,
-         snapshots: list[int] | tuple[int, ...] = ()) -> dict[str, Any]:
+         snapshots: list[int] | tuple[int, ...] = (), frozen_trials: int = 0
+         ) -> dict[str, Any]:
+    """The runs, per scale and seed; with `frozen_trials`, each run at a FROZEN_SCALES scale
+    also takes the frozen test (that many trials, learning off) after every snapshot and at
+    the end (experiments/units.py)."""
     snaps = sorted({int(t) for t in snapshots if 0 < int(t) < cfg.run.trials})
     rows = []
     for sc in scales:
@@ -51,9 +58,12 @@ def plan(cfg: Config, out: Path, seeds: int,
                              changes={"trial.scale": float(sc), "run.seed": s})
             if snaps:
                 spec["snapshots"] = snaps
+            if frozen_trials and any(abs(sc - f) < 1e-9 for f in FROZEN_SCALES):
+                spec["frozen"] = {"trials": int(frozen_trials)}
             row.append(spec)
         rows.append(row)
-    return {"scales": [float(s) for s in scales], "runs": rows, "snapshots": snaps}
+    return {"scales": [float(s) for s in scales], "runs": rows, "snapshots": snaps,
+            "frozen_trials": int(frozen_trials)}
 
 
 def all_specs(p: dict[str, Any]) -> list[dict[str, Any]]:
@@ -66,8 +76,9 @@ def _errors(path: Path) -> list[int]:
 
 
 def scale_summary(scale: float, weights: list[np.ndarray], errors: list[list[int]],
-                  tail: int = TAIL) -> dict[str, Any]:
-    """One scale's numbers from its seeds' weights and per-trial error flags (0/1)."""
+                  tail: int = TAIL, frozen: list[list[int]] | None = None) -> dict[str, Any]:
+    """One scale's numbers from its seeds' weights and per-trial error flags (0/1), and the
+    error flags of each seed's frozen test (`frozen`), if it took one."""
     W = np.array(weights, dtype=float)
     zones = [zero_zones(w) for w in W]
     tail_err = [int(sum(e[-min(tail, len(e)):])) for e in errors]
@@ -95,6 +106,10 @@ def scale_summary(scale: float, weights: list[np.ndarray], errors: list[list[int
         "seeds_with_errors_last_50": int(sum(1 for x in tail_err if x > 0)),
         "last_error_trial": last_err,
         "errors_total": [int(sum(e)) for e in errors],
+        **({} if not frozen else {"frozen": {
+            "trials": int(min(len(f) for f in frozen)),
+            "errors_per_seed": [int(sum(f)) for f in frozen],
+            "error_rate": round(float(np.mean([np.mean(f) for f in frozen])), 6)}}),
     }
 
 
@@ -110,7 +125,9 @@ def analyse(cfg: Config, out: Path, p: dict[str, Any]) -> dict[str, Any]:
             name = "weights.npy" if t == cfg.run.trials else snapshot_name(t)
             ws = [np.load(Path(spec["dir"]) / name) for spec in row]
             errs = [_errors(Path(spec["dir"]) / "trials.jsonl")[:t] for spec in row]
-            per_scale.append(scale_summary(sc, ws, errs))
+            frozen = [_errors(Path(spec["dir"]) / frozen_name(t)) for spec in row
+                      if spec.get("frozen")]
+            per_scale.append(scale_summary(sc, ws, errs, frozen=frozen or None))
             if t == cfg.run.trials:
                 weights.append(np.array(ws))
         by_trials.append({"trials": t, "per_scale": per_scale})
@@ -120,6 +137,8 @@ def analyse(cfg: Config, out: Path, p: dict[str, Any]) -> dict[str, Any]:
         "seeds": len(p["runs"][0]),
         "trials": cfg.run.trials,
         "snapshots": list(p.get("snapshots", [])),
+        "frozen_trials": p.get("frozen_trials", 0),
+        "frozen_scales": list(FROZEN_SCALES) if p.get("frozen_trials") else [],
         "criterion": CRITERION,
         "per_scale": by_trials[-1]["per_scale"],
         "by_trials": by_trials,
@@ -161,11 +180,11 @@ def fig7(s: dict[str, Any], weights: list[np.ndarray], path: Path) -> None:
 def run(cfg: Config, out: Path, seeds: int = 5, workers: int | None = None,
         resume: bool = False, backend: str = "process", address: str | None = None,
         progress: bool = True, scales: list[float] | tuple[float, ...] = SCALES,
-        snapshots: list[int] | tuple[int, ...] = ()) -> dict[str, Any]:
+        snapshots: list[int] | tuple[int, ...] = (), frozen_trials: int = 0) -> dict[str, Any]:
     out.mkdir(parents=True, exist_ok=True)
     save_toml(cfg, out / "config.toml")
     calibrate(cfg)
-    p = plan(cfg, out, seeds, scales, snapshots)
+    p = plan(cfg, out, seeds, scales, snapshots, frozen_trials)
     run_units(all_specs(p), workers=workers, resume=resume, backend=backend, address=address,
               desc="weights-vs-size", progress=progress)
     return analyse(cfg, out, p)

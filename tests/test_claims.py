@@ -19,7 +19,8 @@ from elegant_mj.experiments.verdicts import THRESHOLDS, ci, mean, spearman
 
 def _row(results: dict[str, Any], claim_start: str) -> tuple[str, str]:
     """(verdict, thresholds column) of the table row whose claim starts with `claim_start`."""
-    md = R.to_markdown([R.claims_table(R.all_claims(results))])
+    claims = R.all_claims(results)
+    md = R.to_markdown([R.claims_table(claims), R.setup_table(claims)])
     rows = [ln for ln in md.splitlines() if f"| {claim_start}" in ln]
     assert len(rows) == 1, (claim_start, md)
     cells = rows[0].rstrip().rstrip("|").rstrip().split(" | ")
@@ -53,27 +54,38 @@ def _exp1(error_trials: list[list[int]], replays: list[dict[str, Any]] | None = 
 AFTER_100 = "After about 100 trials, no more mistakes"
 
 
-def test_no_errors_after_100_is_judged_on_every_seed():
+def test_no_errors_after_100_is_an_instance_on_the_seeds_that_err():
     early = [[1, 5, 30, 60 + s] for s in range(20)]
     _assert_row(_exp1(early), AFTER_100, "yes", fragile=False)
-    # One seed of 20 errs at trial 140: a few seeds contradict it, at every threshold value.
+    # Fig. 5 shows one run: one seed of 20 erring at trial 140 does not make it untypical.
     one = [*early[:19], [3, 140]]
-    _assert_row(_exp1(one), AFTER_100, "partly", fragile=False)
-    # The committed full run's seeds: a median of 85.5, but 4 of 10 err after trial 110.
-    last = [92, 35, 51, 141, 79, 150, 48, 51, 135, 121]
-    _assert_row(_exp1([[1, x] for x in last]), AFTER_100, "no", fragile=False)
-    # Two of 20 err at trial 112: "partly" at 110, "yes" if "about 100" stretches to 115.
-    two = [*early[:18], [2, 112], [4, 112]]
-    robust = _assert_row(_exp1(two), AFTER_100, "partly", fragile=True)
-    assert "about_100 115: yes" in robust and "few 0.05: no" in robust
+    _assert_row(_exp1(one), AFTER_100, "yes", fragile=False)
+    # 4 of 10 stop by trial 110: partly; "yes" if the instance needs only a third.
+    last = [92, 35, 51, 79, 141, 150, 135, 121, 130, 140]
+    robust = _assert_row(_exp1([[1, x] for x in last]), AFTER_100, "partly", fragile=True)
+    assert "instance 0.33: yes" in robust
+    # 2 of 10: no (partly if the instance needs only a third, half of which is 0.165).
+    robust = _assert_row(_exp1([[1, x] for x in [92, 35, *[140] * 8]]), AFTER_100, "no",
+                         fragile=True)
+    assert robust == "fragile: instance 0.33: partly"
+    # The denominator: seeds that never err cannot show mistakes stopping. 10 such seeds and
+    # 2 that err late are "no", not 10 of 12.
+    _assert_row(_exp1([[]] * 10 + [[1, 140]] * 2), AFTER_100, "no", fragile=False)
 
 
-def test_few_errors_and_performs_well_grade_the_typical_seed():
+def test_few_errors_and_performs_well_are_instances():
     few = [list(range(1, 11)) for _ in range(8)]  # 10 errors each, none after trial 40
     _assert_row(_exp1(few), "Remarkably few errors", "yes", fragile=False)
     _assert_row(_exp1(few), "The algorithm performs well", "yes", fragile=False)
+    perfect_many = [[*range(1, 41, 2), 60, 80, 95] for _ in range(8)]  # 23, none after 100
+    _assert_row(_exp1(perfect_many), "Remarkably few errors", "no", fragile=False)
+    # Only the seeds whose performance becomes perfect can show few errors "before" it: 4
+    # perfect seeds with 10 errors and 6 that still err at trial 140 with 30 are yes (4 of 4).
+    still = [[*range(1, 30), 140] for _ in range(6)]
+    _assert_row(_exp1(few[:4] + still), "Remarkably few errors", "yes", fragile=False)
+    # No seed becomes perfect: nothing can show it.
+    _assert_row(_exp1(still), "Remarkably few errors", "n/a", fragile=False)
     many = [[*range(1, 41, 2), 60, 80, 100, 120, 140] for _ in range(8)]  # 25, 5 late
-    _assert_row(_exp1(many), "Remarkably few errors", "no", fragile=False)
     # 5 errors after trial 40 of 110 trials: rate 0.045, "well" at 0.05, not at 0.03.
     robust = _assert_row(_exp1(many), "The algorithm performs well", "yes", fragile=True)
     assert "well_rate 0.03: no" in robust
@@ -96,9 +108,28 @@ def test_fig3_and_fig4_claims_use_every_seed():
     _assert_row(_exp1(seeds, stuck), "As the robot moves toward", "partly", fragile=False)
     flat = [_replay(peak=0.01)] * 8
     _assert_row(_exp1(seeds, flat), "As the robot moves toward", "no", fragile=False)
-    # Strides that lengthen: the Fig. 3 instance is not typical.
+    # Strides that lengthen: the Fig. 3 instance does not occur.
     longer = [_replay(sa=1.1)] * 8
     _assert_row(_exp1(seeds, longer), "In this instance, the stride", "no", fragile=False)
+
+
+def test_fig3_stride_instance_counts_only_the_seeds_that_can_show_it():
+    """The committed full run's numbers (issue 18): of 20 seeds, 5 needed no correction and
+    3 had a stride below 0.95 S at w = 0 already; of the 12 that can, 7 shorten."""
+    none = [_replay(before=0, sa=1.0)] * 5  # no reflex at w = 0: nothing to correct
+    short = [_replay(sb=0.9, sa=0.9)] * 3  # already short at w = 0
+    shorten = [_replay(sb=1.0, sa=0.9)] * 7
+    keep = [_replay(sb=1.0, sa=1.0)] * 5
+    replays = none + short + shorten + keep
+    results = _exp1([[1]] * 20, replays)
+    robust = _assert_row(results, "In this instance, the stride", "yes", fragile=True)
+    assert "instance 0.67: partly" in robust
+    c = next(c for c in R.all_claims(results) if c.claim.startswith("In this instance"))
+    assert c.kind == "instance" and c.measured.startswith("7 of 12 ")
+    assert "3 already had a stride < 0.95 S at w = 0 (seeds [5, 6, 7])" in c.measured
+    assert "those that needed a correction" in c.criterion
+    # Counted over all 20 seeds it would be 7 of 20, a "no" at the instance share.
+    assert "over all 20 seeds 7 shorten one" in c.measured
 
 
 # ---- Experiment 2 --------------------------------------------------------------------------
@@ -173,22 +204,27 @@ def _w(zero_runs: dict[int, int], rng: np.random.Generator) -> list[float]:
 
 
 def _scale(scale: float, runs: list[dict[int, int]], error_trials: list[list[int]],
-           trials: int = 600, seed: int = 0) -> dict[str, Any]:
+           trials: int = 600, seed: int = 0, frozen: list[int] | None = None,
+           frozen_trials: int = 200) -> dict[str, Any]:
     rng = np.random.default_rng(seed)
-    return {"scale": scale, "trials": trials, "w_per_seed": [_w(r, rng) for r in runs],
-            "error_trials": error_trials, "seeds_all_zero": 0}
+    out = {"scale": scale, "trials": trials, "w_per_seed": [_w(r, rng) for r in runs],
+           "error_trials": error_trials, "seeds_all_zero": 0}
+    if frozen is not None:
+        out["frozen"] = {"trials": frozen_trials, "errors_per_seed": frozen}
+    return out
 
 
 WIDE = {5: 5, 15: 5, 25: 5}
 
 
 def _exp3(at06: list[dict[int, int]], at11: list[dict[int, int]], at14: list[dict[int, int]],
-          e14: list[list[int]] | None = None, e_small: list[list[int]] | None = None
-          ) -> dict[str, Any]:
+          e14: list[list[int]] | None = None, e_small: list[list[int]] | None = None,
+          f14: list[int] | None = None, frozen_trials: int = 200) -> dict[str, Any]:
     n = len(at06)
     return {"weights_size": {"per_scale": [
         _scale(0.6, at06, e_small or [[3]] * n, seed=1), _scale(1.1, at11, [[3]] * n, seed=2),
-        _scale(1.4, at14, e14 or [[590]] * n, seed=3)]}}
+        _scale(1.4, at14, e14 or [[590]] * n, seed=3,
+               frozen=[2] * n if f14 is None else f14, frozen_trials=frozen_trials)]}}
 
 
 SCALE_11 = "Scale 1.1: these areas have decreased slightly."
@@ -219,10 +255,9 @@ def test_scale_14_claims_follow_the_seeds():
     _assert_row(paper, claim_never, "yes", fragile=False)
     _assert_row(paper, "Scale 0.6: fairly broad", "yes", fragile=False)
     _assert_row(paper, "Smaller obstacles (0.6, 1.1)", "yes", fragile=False)
-    # The committed full run: 5 of 6 seeds at 1.4 error-free in their last 50 trials, and 1.4
-    # keeping a broad area where 1.1 has none.
-    e14 = [[10], [10], [10], [580], [10], [10]]
-    real = _exp3([WIDE] * 6, [{}] * 6, [{15: 4}] * 6, e14=e14)
+    # 5 of 6 seeds at 1.4 pass the frozen test without an error (perfect solutions), and 1.4
+    # keeps a broad area in every seed.
+    real = _exp3([WIDE] * 6, [{}] * 6, [{15: 4}] * 6, e14=[[10]] * 6, f14=[0, 0, 0, 2, 0, 0])
     _assert_row(real, claim_never, "no", fragile=False)
     _assert_row(real, claim_gone, "no", fragile=False)
     # One of 12 small-obstacle seeds (a 0.6 one) errs late: partly; at few = 0.05, no.
@@ -230,6 +265,20 @@ def test_scale_14_claims_follow_the_seeds():
     robust = _assert_row(_exp3([WIDE] * 6, [slight] * 6, [{}] * 6, e_small=small),
                          "Smaller obstacles (0.6, 1.1)", "partly", fragile=True)
     assert "few 0.05: no" in robust
+
+
+def test_no_perfect_solution_is_judged_on_the_frozen_test():
+    never = "At scale 1.4 no"
+    # Error-free in the last 50 training trials, but one error each in 200 frozen trials:
+    # no seed has a perfect solution, the claim holds.
+    ok = _exp3([WIDE] * 6, [{}] * 6, [{}] * 6, e14=[[10]] * 6, f14=[1] * 6)
+    _assert_row(ok, never, "yes", fragile=False)
+    # Errors late in training, none in the frozen test: perfect solutions, the claim fails.
+    bad = _exp3([WIDE] * 6, [{}] * 6, [{}] * 6, e14=[[599]] * 6, f14=[0] * 6)
+    _assert_row(bad, never, "no", fragile=False)
+    # Fewer frozen trials than the test needs: it cannot decide.
+    _assert_row(_exp3([WIDE] * 6, [{}] * 6, [{}] * 6, f14=[0] * 6, frozen_trials=40),
+                never, "n/a", fragile=False)
 
 
 # ---- machinery -----------------------------------------------------------------------------

@@ -26,7 +26,7 @@ from elegant_mj.errors import ConfigError, SimulationError
 TINY = {"quick_learning": {"seeds": 2, "trials": 5},
         "footstep_variance": {"seeds": 2, "trials": 5, "post_trials": 4, "heights": [0.6, 1.2],
                               "baseline_trials": 4, "baseline_seeds": 1},
-        "weights_size": {"seeds": 2, "trials": 5}}
+        "weights_size": {"seeds": 2, "trials": 5, "snapshots": [3], "frozen_trials": 2}}
 
 
 @pytest.fixture(scope="module")
@@ -248,7 +248,8 @@ def test_report_table_changes_with_the_data(process_run):
     results = json.loads((process_run / "results.json").read_text())
 
     def verdict_of(res: dict[str, Any], marker: str) -> tuple[str, str]:
-        md = R.to_markdown([R.claims_table(R.all_claims(res))])
+        claims = R.all_claims(res)
+        md = R.to_markdown([R.claims_table(claims), R.setup_table(claims)])
         row = next(ln for ln in md.splitlines() if marker in ln)
         return tuple(row.rstrip(" |").split(" | ")[-2:])  # type: ignore[return-value]
 

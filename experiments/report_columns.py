@@ -1,0 +1,95 @@
+"""The report's blocks that set the worlds side by side: the three-column claims table with
+its attribution, the checks of the set-up, the paper's constants that cannot run even in
+its own world, and the sizes each column ran at.
+
+Works from results.json alone (`columns`, `attribution`, and the physical world's `claims`),
+so a resumed or re-rendered report says the same.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+from elegant_mj.experiments.attribution import HEADING, KEYS
+
+if TYPE_CHECKING:
+    from elegant_mj.experiments import report as R
+else:
+    from elegant_mj.experiments.lazy import report as R
+
+
+def paper(claims: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The paper's own claims: what the tally counts."""
+    return [c for c in claims if not c.get("setup")]
+
+
+def setup(claims: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Rows that are not the paper's claims: a premise, a check of the set-up, an implication."""
+    return [c for c in claims if c.get("setup")]
+
+
+def tally(claims: list[dict[str, Any]]) -> str:
+    """'9 yes, 4 partly, 3 no; 5 fragile' over the paper's claims only."""
+    p = paper(claims)
+    return R.tally([c["verdict"] for c in p], sum(bool(c.get("fragile")) for c in p))
+
+
+def _cell(c: dict[str, Any] | None) -> str:
+    if c is None:
+        return "n/a"
+    return c["verdict"] + (" (fragile)" if c.get("fragile") else "")
+
+
+def three_columns(results: dict[str, Any]) -> R.Block:
+    """Each paper claim's verdict in every column, and a physical "no"'s attribution."""
+    cols = results.get("columns", [])
+    by = {col["key"]: {c["claim"]: c for c in col["claims"]} for col in cols}
+    keys = [k for k in KEYS if k in by]
+    rows = []
+    for a in results.get("attribution", []):
+        if a["setup"]:
+            continue
+        cells = [_cell(by[k].get(a["claim"])) for k in keys]
+        rows.append([f"{a['section']}: {a['claim']}", a.get("kind") or "", *cells,
+                     a["attributed_to"] or ""])
+    rows.append(["**tally** (the paper's claims)", "",
+                 *[tally(next(c for c in cols if c["key"] == k)["claims"]) for k in keys], ""])
+    return R.table(["paper claim", "kind", *[HEADING[k] for k in keys],
+                    "a physical no: first said by"], rows)
+
+
+def setup_columns(results: dict[str, Any]) -> R.Block:
+    """The set-up checks' verdicts in every column (not counted in any tally)."""
+    cols = results.get("columns", [])
+    by = {col["key"]: {c["claim"]: c for c in col["claims"]} for col in cols}
+    keys = [k for k in KEYS if k in by]
+    rows = [[f"{a['section']}: {a['claim']}", *[_cell(by[k].get(a["claim"])) for k in keys]]
+            for a in results.get("attribution", []) if a["setup"]]
+    return R.table(["check of the set-up", *[HEADING[k] for k in keys]], rows)
+
+
+def readings_table(results: dict[str, Any]) -> R.Block:
+    """The paper's literal constants that cannot run even in its own world: the evidence
+    measured in this run and the reading used instead."""
+    rows = []
+    for col in results.get("columns", []):
+        for r in col.get("readings", []):
+            rows.append([r["name"], _keys(r["keys"], r["literal"]),
+                         r.get("evidence") or r["why"],
+                         f"{r['read_as']} ({_keys(r['keys'], r['reading'])})"])
+    return R.table(["paper constant", "literal", "why it cannot run (measured in its world)",
+                    "reading used instead"], rows)
+
+
+def _keys(keys: list[str], values: list[Any]) -> str:
+    return ", ".join(f"{k} = {v}" for k, v in zip(keys, values, strict=True))
+
+
+def sizes_table(results: dict[str, Any]) -> R.Block:
+    """What sizes each column ran at."""
+    rows = []
+    for col in results.get("columns", []):
+        for exp, values in col["sizes"].items():
+            rows.append([HEADING.get(col["key"], col["key"]), exp,
+                         ", ".join(f"{k} = {v}" for k, v in values.items())])
+    return R.table(["column", "experiment", "sizes"], rows)
