@@ -74,8 +74,9 @@ def readings_table(results: dict[str, Any]) -> R.Block:
     rows = []
     for col in results.get("columns", []):
         for r in col.get("readings", []):
+            ev = r.get("evidence")
             rows.append([r["name"], _keys(r["keys"], r["literal"]),
-                         r.get("evidence") or r["why"],
+                         f"{r['why']}: {ev['shows']}" if isinstance(ev, dict) else r["why"],
                          f"{r['read_as']} ({_keys(r['keys'], r['reading'])})"])
     return R.table(["paper constant", "literal", "why it cannot run (measured in its world)",
                     "reading used instead"], rows)
@@ -86,10 +87,51 @@ def _keys(keys: list[str], values: list[Any]) -> str:
 
 
 def sizes_table(results: dict[str, Any]) -> R.Block:
-    """What sizes each column ran at."""
-    rows = []
-    for col in results.get("columns", []):
-        for exp, values in col["sizes"].items():
-            rows.append([HEADING.get(col["key"], col["key"]), exp,
-                         ", ".join(f"{k} = {v}" for k, v in values.items())])
+    """What sizes each column ran at (the one world's, without columns)."""
+    cols = results.get("columns") or [{"key": "physical", "sizes": results["sizes"]}]
+    rows = [[HEADING.get(col["key"], col["key"]), exp,
+             ", ".join(f"{k} = {v}" for k, v in values.items())]
+            for col in cols for exp, values in col["sizes"].items()]
     return R.table(["column", "experiment", "sizes"], rows)
+
+
+def beside(results: dict[str, Any]) -> str:
+    """The intro's words for the other columns, if any."""
+    if not results.get("columns"):
+        return ""
+    return (", beside the paper's own kinematic world (its foot passes through the obstacle) "
+            "run with the paper's constants and with ours")
+
+
+def summary_blocks(results: dict[str, Any], claims: list[R.Claim], counts: str
+                   ) -> list[R.Block]:
+    """The Summary section the README quotes: with columns, every paper claim in the three
+    worlds with the attribution of each physical "no"; then the set-up checks in each world
+    and the paper's constants that cannot run even in its own world."""
+    if not results.get("columns"):
+        return [R.heading("Summary"),
+                R.para(f"The claims table in short ({counts}); the checks of the set-up are "
+                       f"not counted; the README quotes it."),
+                R.summary_table(claims)]
+    return [
+        R.heading("Summary"),
+        R.para(f"The claims table in short ({counts}); the checks of the set-up are not "
+               f"counted; the README quotes it. Every claim is graded by the same functions "
+               f"in three worlds: the paper's own kinematic world with the paper's constants, "
+               f"the same world with this reproduction's configuration, and the physical leg "
+               f"(the tables above). Each column changes one thing from the one before it, so "
+               f"a physical \"no\" is attributed to the first column that says \"no\": the "
+               f"paper's world (its own model already fails our reading of the claim), the "
+               f"defaults (its model passes with its constants, not with ours), or the "
+               f"physics (both kinematic columns pass). Each kinematic column is a whole "
+               f"reproduction in its own subdirectory, with its report."),
+        three_columns(results),
+        R.para("The checks of the set-up in each world (not counted):"),
+        setup_columns(results),
+        R.heading("The paper's constants in its own world"),
+        R.para("The paper's world runs every literal constant of its Appendix except these, "
+               "which cannot run even there; each is replaced by the reading named, and the "
+               "evidence is measured in this run (experiments/literal_evidence.py, learning "
+               "runs in the kinematic world with that one literal)."),
+        readings_table(results),
+    ]

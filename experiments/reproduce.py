@@ -9,10 +9,15 @@ Every unit of work (one learning run) of all three experiments is submitted at o
 pool or one Dask cluster serves the whole reproduction and no core idles between experiments;
 then each experiment's analysis reads the saved runs.
 
-Outputs in `--out`: `results.json` (every number the report states, and the claims),
-`REPORT.md`, `REPORT.html`, one directory per experiment with its figures and runs, and
-`timing.json` (wall time; kept apart so that a resumed run's results equal an uninterrupted
-run's byte for byte).
+A physical reproduction first runs the same experiments, at the same sizes, in the paper's
+own kinematic world with the paper's constants and with this configuration
+(experiments/columns.py), each a whole reproduction in its own subdirectory, and grades every
+claim in all three columns with the same functions (experiments/attribution.py).
+
+Outputs in `--out`: `results.json` (every number the report states, the claims, and the
+columns), `REPORT.md`, `REPORT.html`, one directory per experiment with its figures and runs,
+one per kinematic column, and `timing.json` (wall time; kept apart so that a resumed run's
+results equal an uninterrupted run's byte for byte).
 """
 
 from __future__ import annotations
@@ -60,10 +65,62 @@ def reproduce(cfg: Config, out: Path, full: bool = False, workers: int | None = 
               backend: str = "process", address: str | None = None,
               resume: bool = False, sizes: dict[str, dict[str, Any]] | None = None,
               progress: bool = True) -> dict[str, Any]:
+    from elegant_mj.experiments import columns as C
+
+    from elegant_mj.sim.run_files import check_tree, refuse_overwrite
+
+    t0 = time.perf_counter()
+    sz = resolve_sizes(full, sizes)
+    check_tree(out)
+    if not resume:
+        refuse_overwrite(out, "reproduction")
+    worlds = C.world_columns(cfg)
+    if resume:
+        check_resume(cfg, out, sz)
+        for key, c in worlds:
+            if (out / C.DIRS[key]).exists():
+                check_resume(c, out / C.DIRS[key], sz)
+    run = {"sz": sz, "full": full, "workers": workers, "backend": backend,
+           "address": address, "resume": resume, "progress": progress}
+    others, walls = [], {}
+    for key, c in worlds:  # the cheap kinematic columns first
+        r, t = _world(c, out / C.DIRS[key], label=key, **run)
+        others.append((key, c, r))
+        walls[key] = t["wall_s"]
+    results, timing = _world(cfg, out, label="physical", write=not worlds, **run)
+    if worlds:
+        results.update(C.combine(results, cfg, others))
+        _write(results, out)
+    walls["physical"] = timing["wall_s"]
+    wall = time.perf_counter() - t0
+    write_text_atomic(out / "timing.json", json.dumps(
+        {**timing, "wall_s": round(wall, 2), "columns_wall_s": walls}, indent=2) + "\n")
+    if progress:
+        print(f"reproduce: {timing['runs']} learning runs ({timing['run_now']} run now) in "
+              f"{len(worlds) + 1} world(s), {wall:.0f} s; report in {out / 'REPORT.md'}")
+    return results
+
+
+def _write(results: dict[str, Any], out: Path) -> None:
+    """results.json and the report rendered from it."""
+    claims = [R.Claim(**c) for c in results["claims"]]
+    write_text_atomic(out / "results.json", json.dumps(results, indent=2) + "\n")
+    blocks = report_blocks(results, claims, (out / "config.toml").read_text())
+    write_text_atomic(out / "REPORT.md", R.to_markdown(blocks))
+    write_text_atomic(out / "REPORT.html", R.to_html(blocks, "elegant_mj reproduction report"))
+
+
+def _world(cfg: Config, out: Path, *, sz: dict[str, Any], full: bool, workers: int | None,
+           backend: str, address: str | None, resume: bool, progress: bool, label: str,
+           write: bool = True) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The three experiments of one world into `out`: every learning run in one batch, then
+    the analyses; its results (claims graded) and timing. With `write`, also its
+    results.json and report."""
     from elegant_mj.experiments import footstep_variance as E2
     from elegant_mj.experiments import quick_learning as E1
     from elegant_mj.experiments import weights_size as E3
     from elegant_mj.experiments.batch import run_units
+    from elegant_mj.experiments.claims_weights import training_length
     from elegant_mj.experiments.units import is_finished
     from tqdm import tqdm
 
@@ -72,14 +129,6 @@ def reproduce(cfg: Config, out: Path, full: bool = False, workers: int | None = 
     from elegant_mj.sim.world import world_record
 
     t0 = time.perf_counter()
-    sz = resolve_sizes(full, sizes)
-    from elegant_mj.sim.run_files import check_tree, refuse_overwrite
-
-    check_tree(out)
-    if not resume:
-        refuse_overwrite(out, "reproduction")
-    if resume:
-        check_resume(cfg, out, sz)
     out.mkdir(parents=True, exist_ok=True)
     save_toml(cfg, out / "config.toml")
     write_text_atomic(out / SIZES_FILE, json.dumps(sz, indent=2, sort_keys=True) + "\n")
@@ -108,18 +157,17 @@ def reproduce(cfg: Config, out: Path, full: bool = False, workers: int | None = 
     timings: list[dict[str, Any]] = []
     batch_start = time.time()
     prefetch = Prefetch()
+    where = "" if label == "physical" else f" ({label})"
     run_units(by_cost, workers=workers, resume=resume, backend=backend, address=address,
-              desc="reproduce: learning runs", progress=progress, timings=timings,
+              desc=f"reproduce{where}: learning runs", progress=progress, timings=timings,
               on_started=prefetch.start)
     batch_end = time.time()
     prefetch.join()
-    from elegant_mj.experiments.claims_weights import training_length
-
     t_units = time.perf_counter() - t0
 
     # Every unit is finished now: the experiments' own `run` only analyses (resume=True).
-    steps = tqdm(total=4, desc="reproduce: analysis", unit="step", disable=not progress,
-                 dynamic_ncols=True)
+    steps = tqdm(total=4, desc=f"reproduce{where}: analysis", unit="step",
+                 disable=not progress, dynamic_ncols=True)
     try:
         for d, c in ((d2, c2), (d3, c3)):
             d.mkdir(parents=True, exist_ok=True)
@@ -143,27 +191,21 @@ def reproduce(cfg: Config, out: Path, full: bool = False, workers: int | None = 
         results: dict[str, Any] = {
             "preset": "full" if full else "quick", "sizes": sz, **world_record(cfg),
             "quick_learning": s1, "footstep_variance": s2, "weights_size": s3}
-        claims = R.all_claims(results)
-        results["claims"] = [c.to_dict() for c in claims]
+        results["claims"] = [c.to_dict() for c in R.all_claims(results)]
         results["training_length"] = training_length(results)
-        write_text_atomic(out / "results.json", json.dumps(results, indent=2) + "\n")
-        blocks = report_blocks(results, claims, (out / "config.toml").read_text())
-        write_text_atomic(out / "REPORT.md", R.to_markdown(blocks))
-        write_text_atomic(out / "REPORT.html",
-                          R.to_html(blocks, "elegant_mj reproduction report"))
+        if write:
+            _write(results, out)
         steps.update(1)
     finally:
         steps.close()
-    wall = time.perf_counter() - t0
-    write_text_atomic(out / "timing.json", json.dumps(
-        {"wall_s": round(wall, 2), "learning_runs_s": round(t_units, 2), "backend": backend,
-         "workers": workers, "resumed": resume, "calibration_s": round(t_cal, 3),
-         "warm_up_s": round(t_warm, 3), "batch_start": batch_start, "batch_end": batch_end,
-         "units": timings}, indent=2) + "\n")
-    if progress:
-        print(f"reproduce: {len(specs)} learning runs ({n_todo} run now), {wall:.0f} s; "
-              f"report in {out / 'REPORT.md'}")
-    return results
+    timing = {"wall_s": round(time.perf_counter() - t0, 2), "learning_runs_s": round(t_units, 2),
+              "backend": backend, "workers": workers, "resumed": resume,
+              "calibration_s": round(t_cal, 3), "warm_up_s": round(t_warm, 3),
+              "batch_start": batch_start, "batch_end": batch_end, "units": timings,
+              "runs": len(specs), "run_now": n_todo}
+    if write:
+        write_text_atomic(out / "timing.json", json.dumps(timing, indent=2) + "\n")
+    return results, timing
 
 
 def unit_cost(u: dict[str, Any]) -> int:

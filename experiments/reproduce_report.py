@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
+from elegant_mj.experiments import report_columns as RC
 from elegant_mj.experiments.reproduce_sizes import DIRS
 
 from elegant_mj.sim.world import ON_WORLD
@@ -23,7 +24,6 @@ def _pm(m: float | None, e: float | None) -> str:
 def report_blocks(results: dict[str, Any], claims: list[R.Claim],
                   config_toml: str) -> list[R.Block]:
     s1, s2, s3 = (results[k] for k in ("quick_learning", "footstep_variance", "weights_size"))
-    sz = results["sizes"]
     paper = R.paper_claims(claims)
     counts = R.tally([c.verdict for c in paper], sum(c.fragile for c in paper))
     e1, e2, e3 = DIRS["quick_learning"], DIRS["footstep_variance"], DIRS["weights_size"]
@@ -31,9 +31,9 @@ def report_blocks(results: dict[str, Any], claims: list[R.Claim],
     b: list[R.Block] = [
         R.heading("elegant_mj reproduction report", 1),
         R.para(f"Lewis & Simó (1999), *Elegant Stepping*, reproduced "
-               f"{ON_WORLD[results.get('world', 'physical')]}. "
-               f"Preset: **{results['preset']}**. Every number and verdict below is computed "
-               f"from the runs in this directory (`results.json`)."),
+               f"{ON_WORLD[results.get('world', 'physical')]}{RC.beside(results)}. Preset: "
+               f"**{results['preset']}**. Every number and verdict below is computed from the "
+               f"runs in this directory (`results.json`)."),
         R.heading("Claims table"),
         R.para(f"Each claim of the paper's §4.1-4.3, how we test it, what we measured, and "
                f"whether it holds: **{counts}**. The criteria are our reading of the paper's "
@@ -55,10 +55,7 @@ def report_blocks(results: dict[str, Any], claims: list[R.Claim],
                "check of this project's set-up (MODEL.md §6's unadapted SD) and an "
                "implication the paper does not state."),
         R.setup_table(claims),
-        R.heading("Summary"),
-        R.para(f"The claims table in short ({counts}); the checks of the set-up are not "
-               f"counted; the README quotes it."),
-        R.summary_table(claims),
+        *RC.summary_blocks(results, claims, counts),
         R.heading("Thresholds"),
         R.para("Every free constant a verdict compares with, its default and the range tried "
                "(one constant at a time, the others at their defaults)."),
@@ -73,8 +70,7 @@ def report_blocks(results: dict[str, Any], claims: list[R.Claim],
                "This run kept no earlier snapshot: only the final weights are graded."),
         R.training_length_table(lengths),
         R.heading("Sizes"),
-        R.table(["experiment", "sizes"],
-                [[k, ", ".join(f"{kk} = {vv}" for kk, vv in v.items())] for k, v in sz.items()]),
+        RC.sizes_table(results),
         R.heading("Experiment 1: quick learning (§4.1)"),
         R.para(f"Scale {s1['scale']}, start 6-7 S, {s1['seeds']} seeds x {s1['trials']} "
                f"trials, learning on throughout."),
