@@ -208,7 +208,9 @@ def ci_p(samples: Sequence[Any], statistic: Callable[..., Any], name: Hashable,
     from elegant_mj.experiments.claim_kinds import bootstrap_p
 
     lo, hi, dist = _bootstrap(samples, statistic, name)
-    if dist is None:
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        p = math.nan  # no interval (a resample's statistic undefined): no test either
+    elif dist is None:
         p = math.nan if not math.isfinite(lo) else (1.0 if lo <= null <= hi else 0.0)
     else:
         p = bootstrap_p(dist, null)

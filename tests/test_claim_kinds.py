@@ -112,3 +112,21 @@ def test_setup_checks_are_shown_apart_and_not_counted():
     table = R.to_markdown([R.claims_table(objs)])
     assert "premise" not in table and "paper claim 2" in table
     assert "premise" in R.to_markdown([R.setup_table(objs)])
+
+
+def test_a_verdict_without_an_interval_has_no_p_value():
+    import math
+    import warnings
+
+    import numpy as np
+    from elegant_mj.experiments.verdicts import ci_p, mean
+
+    # A seed whose value is undefined makes the resamples that draw it undefined: scipy gives
+    # no interval, so the test that the interval stands for is not made either.
+    x = np.array([1.0, 2.0, np.nan, 1.5, 2.5, 1.2, 0.9, 1.1])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        lo, hi, p = ci_p([x], mean, "undefined seed")
+    assert math.isnan(lo) and math.isnan(hi) and math.isnan(p)
+    lo, hi, p = ci_p([np.array([-1.0, -2.0, -1.5, -0.5, -1.2])], mean, "all below 0")
+    assert hi < 0 and p < 0.05
