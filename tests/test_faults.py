@@ -5,7 +5,6 @@ Each ends in one line (exit 2, or 130/143 for signals) and leaves what is on dis
 from __future__ import annotations
 
 import json
-import logging
 import os
 import resource
 import subprocess
@@ -13,8 +12,6 @@ import sys
 from pathlib import Path
 
 import pytest
-
-from elegant_mj.logs.sdk_errors import SDK_LOGGER, WriteFailures
 
 TINY = ["--set", "trial.timeout_cycles=2", "--quiet"]
 
@@ -90,24 +87,6 @@ def test_disk_full_while_logging(tmp_path):
         subprocess.run(["umount", "-l", str(mnt)], capture_output=True)
 
 
-def test_an_io_error_reported_by_the_sdk_is_one_oserror():
-    # EIO cannot be provoked here without a failing device; the SDK reports every write
-    # error the same way, in its warnings' text, which the filter reads.
-    f = WriteFailures("/x/log.mcap").install()
-    try:
-        log = logging.getLogger(SDK_LOGGER)
-        for _ in range(3):
-            log.warning('error logging message: McapError(Io(Os { code: 5, kind: Other, '
-                        'message: "Input/output error" }))')
-        assert f.first is not None and f.first.errno == 5
-        with pytest.raises(OSError) as exc:
-            f.check()
-        assert exc.value.errno == 5 and exc.value.filename == "/x/log.mcap"
-    finally:
-        f.remove()
-
-
-# ---- caches are validated when read -------------------------------------------------------------
 def _session_cache() -> Path:
     return Path(os.environ["ELEGANT_MJ_CACHE"])
 

@@ -387,7 +387,7 @@ def test_info_prints_topics_trials_and_reflexes(logged, capsys):
     path, results, _ = logged
     LI.print_info(path)
     out = capsys.readouterr().out
-    assert "state: complete" in out and "foxglove-sdk" in out
+    assert "state: complete" in out and "mcap-python" in out
     for topic in SCHEMAS:
         assert topic in out
     assert f"trials: {N_TRIALS} ({N_TRIALS} complete)" in out
@@ -527,23 +527,20 @@ def test_close_after_errors_leaves_a_valid_file(logged, tmp_path, cfg):
     out2 = tmp_path / "torn.mcap"
     lg = McapRunLogger(out2, cfg)
     lg.trial(1, results[0], weights[0])
-    real = lg._log["/controller"]
-    calls = []
+    real = lg._w.add_block
 
-    def failing(data, t, sink):  # the writer fails half-way through trial 2
-        calls.append(t)
-        if len(calls) > 100:
-            raise OSError("disk full")
-        real(data, t, sink)
+    def failing(block):  # the writer fails on trial 2 (a full disk, say)
+        raise OSError("disk full")
 
-    lg._log["/controller"] = failing
+    lg._w.add_block = failing
     with pytest.raises(OSError, match="disk full"):
         lg.trial(2, results[1], weights[1])
-    lg._log["/controller"] = real
+    lg._w.add_block = real
     lg.trial(3, results[2], weights[2])
     lg.close()
+    # A trial is one block: all of it is in the file or none.
     trials = [(m["trial"], m["event"]) for _, m in read_all(out2)["/trial"]]
-    assert trials == [(1, "start"), (1, "end"), (2, "start"), (3, "start"), (3, "end")]
+    assert trials == [(1, "start"), (1, "end"), (3, "start"), (3, "end")]
     assert LI.info(out2).complete
 
 

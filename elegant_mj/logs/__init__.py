@@ -1,6 +1,7 @@
-"""MCAP logs for Foxglove: written by foxglove-sdk, read and recovered with the mcap library.
+"""MCAP logs for Foxglove: written with the mcap library (`writer`), read and recovered with it.
 
-Modules: `run_logger` (the writer of a run), `encode` and `wire` (per-frame payloads), `scene`
-(the 3D scene from the MuJoCo model), `messages` (schemas), `metadata`, `signals`, `resume`
-(continuing a log), `read` (tolerant reading), `info` (`log info`), `recover` (`log recover`).
+Modules: `run_logger` (the log of a run), `writer` (blocks of records), `encode` and `wire`
+(per-frame payloads), `scene` (the 3D scene from the MuJoCo model), `messages` (schemas),
+`metadata`, `signals`, `resume` (continuing a log), `read` (tolerant reading), `info`
+(`log info`), `recover` (`log recover`).
 """

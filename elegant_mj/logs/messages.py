@@ -130,8 +130,22 @@ def plain(x: Any) -> Any:
     return x
 
 
+def _numpy_value(x: Any) -> Any:
+    if isinstance(x, np.generic | np.ndarray):
+        return plain(x)
+    raise TypeError(f"{type(x).__name__} is not JSON serializable")
+
+
 def to_json(data: dict[str, Any]) -> bytes:
-    return json.dumps(plain(data), separators=(",", ":"), allow_nan=False).encode()
+    """`plain(data)` as compact JSON. The encoder takes Python values as they are (numpy through
+    `default`) and raises on a non-finite float, which only then sends the whole message
+    through `plain` (a trial's end record is a few hundred values: walking them all first cost
+    a tenth of the logging)."""
+    try:
+        return json.dumps(data, separators=(",", ":"), allow_nan=False,
+                          default=_numpy_value).encode()
+    except ValueError:
+        return json.dumps(plain(data), separators=(",", ":"), allow_nan=False).encode()
 
 
 REFLEX_LONG = {"pp": "paw placement", "pe": "paw extension"}

@@ -1,11 +1,13 @@
-"""The MCAP log of a run, written by foxglove-sdk's MCAP writer (docs/FOXGLOVE.md).
+"""The MCAP log of a run, written by the mcap library's writer (`writer.BlockWriter`;
+docs/FOXGLOVE.md).
 
 One file per run (`<run dir>/log.mcap`): trials are laid end to end on one timeline. Log time is
 simulation time in ns: trial k starts at the first whole second at least `gap_s` after trial
 k-1 ended (trial 1 at 1 s); inside a trial it is the start plus the simulated time.
 
 Per logged frame (every `log_every`-th physics step, `log.rate_hz`): `/tf`, `/leg/state` and
-`/controller`, pre-encoded a trial at a time (`encode.FrameEncoder`). Sent on change only:
+`/controller`, encoded a trial at a time (`encode.FrameEncoder`) and added to the file as one
+block of records between two other messages (`writer.message_rows`). Sent on change only:
 `/scene` (the whole scene, at the trial's start and whenever stance, sight or obstacle contact
 changes; `scene.SceneStates`), `/reflex` (one foxglove.Log per event), `/weights` (at a trial's
 end, when they differ from the last logged) and `/trial` (start marker and end summary). Each
@@ -27,18 +29,18 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from foxglove.mcap import MCAPWriteOptions
 from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
 from foxglove_schemas_protobuf.Log_pb2 import Log
 from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
+from mcap.writer import LIBRARY_IDENTIFIER, CompressionType
 from mcap_protobuf.schema import build_file_descriptor_set
 
-import foxglove
+from elegant_mj import __version__
 from elegant_mj.config import Config
 from elegant_mj.files import remove, signals_held
 from elegant_mj.logs import metadata as meta
 from elegant_mj.logs import resume as R
-from elegant_mj.logs.encode import FrameEncoder
+from elegant_mj.logs.encode import FRAME_TOPICS, FrameEncoder
 from elegant_mj.logs.messages import (
     CONTROLLER_FIELDS,
     LEG_STATE_FIELDS,
@@ -52,7 +54,7 @@ from elegant_mj.logs.messages import (
 )
 from elegant_mj.logs.read import LogFileError
 from elegant_mj.logs.scene import LegGeometry, SceneStates, changes, scene_keys
-from elegant_mj.logs.sdk_errors import WriteFailures
+from elegant_mj.logs.writer import Block, BlockWriter, message_rows
 from elegant_mj.sim import kernel as K
 from elegant_mj.sim.world import step_s
 
@@ -72,17 +74,33 @@ def _ns(seconds: float) -> int:
     return round(seconds * 1e9)
 
 
-def _proto_channel(ctx: foxglove.Context, topic: str, name: str, data: bytes,
-                   metadata: dict[str, str] | None = None) -> foxglove.Channel:
-    return foxglove.Channel(topic, schema=foxglove.Schema(name=name, encoding="protobuf",
-                                                          data=data),
-                            message_encoding="protobuf", context=ctx, metadata=metadata)
+Spec = tuple[str, str, str, bytes, str, dict[str, str]]
+"""A channel: topic, schema name, schema encoding, schema data, message encoding, metadata."""
 
 
-def _json_channel(ctx: foxglove.Context, topic: str, schema: dict[str, Any]) -> foxglove.Channel:
-    return foxglove.Channel(topic, schema=foxglove.Schema(
-        name=schema["title"], encoding="jsonschema", data=json.dumps(schema).encode()),
-        message_encoding="json", context=ctx)
+def _proto(topic: str, name: str, data: bytes, metadata: dict[str, str] | None = None) -> Spec:
+    return topic, name, "protobuf", data, "protobuf", metadata or {}
+
+
+def _json(topic: str, schema: dict[str, Any]) -> Spec:
+    return topic, schema["title"], "jsonschema", json.dumps(schema).encode(), "json", {}
+
+
+def channel_specs(n_cells: int) -> list[Spec]:
+    """Every channel of the log, in `TOPICS` order."""
+    fds = {cls: build_file_descriptor_set(cls).SerializeToString()
+           for cls in (SceneUpdate, FrameTransforms, Log)}
+    return [
+        _proto("/scene", "foxglove.SceneUpdate", fds[SceneUpdate]),
+        _proto("/tf", "foxglove.FrameTransforms", fds[FrameTransforms]),
+        _proto("/leg/state", "elegant_mj.LegState", flat_schema(),
+               {name: unit for name, _, unit in LEG_STATE_FIELDS}),
+        _proto("/controller", "elegant_mj.ControllerState", flat_schema(),
+               {name: unit for name, _, unit in CONTROLLER_FIELDS}),
+        _proto("/reflex", "foxglove.Log", fds[Log]),
+        _json("/weights", weights_schema(n_cells)),
+        _json("/trial", TRIAL_SCHEMA),
+    ]
 
 
 class McapRunLogger:
@@ -125,19 +143,23 @@ class McapRunLogger:
         except OSError as exc:
             raise LogFileError(f"cannot create {self.path}: {exc.strerror or exc}") from None
         self._prev_info: R.PreviousLog | None = None
-        self._ctx = foxglove.Context()
-        # Uncompressed chunks: per frame the writer costs about 2.3 us of CPU so, 3.6 us with
-        # lz4 and 5.8 us with zstd, against the 42 us the closed loop spends on a 50 Hz frame
-        # (docs/FOXGLOVE.md, Cost). `log recover` writes a zstd copy, about 4 times smaller.
-        opts = MCAPWriteOptions(compression=None, chunk_size=chunk_size, compression_threads=0)
-        self._failures = WriteFailures(self.path).install()
         try:
-            self._w = foxglove.open_mcap(self.path, allow_overwrite=True, context=self._ctx,
-                                         writer_options=opts)
-        except Exception as exc:  # the SDK raises its own error type for I/O failures
-            raise LogFileError(f"cannot create {self.path}: {exc}") from None
-        self._ch = self._channels()
-        self._log = {topic: ch.base.log for topic, ch in self._ch.items()}
+            self._file = open(self.path, "wb")
+        except OSError as exc:
+            raise LogFileError(f"cannot create {self.path}: {exc.strerror or exc}") from None
+        # Uncompressed chunks: zstd would cost more per frame than the rest of the logging
+        # together (docs/FOXGLOVE.md, Cost). `log recover` writes a zstd copy, 4 times smaller.
+        self._w = BlockWriter(self._file, chunk_size=chunk_size,
+                              compression=CompressionType.NONE)
+        self._w.start(library=f"elegant-mj/{__version__} {LIBRARY_IDENTIFIER}")
+        self._ids: dict[str, int] = {}
+        self._seq: dict[str, int] = {}
+        """Each channel's next sequence number (from 1)."""
+        for topic, name, encoding, data, msg_encoding, metadata in channel_specs(
+                cfg.controller.n_cells):
+            schema_id = self._w.register_schema(name, encoding, data)
+            self._ids[topic] = self._w.register_channel(topic, msg_encoding, schema_id, metadata)
+            self._seq[topic] = 1
         self._encoder = FrameEncoder(self.geometry, cfg.controller.period)
         self._scenes = SceneStates(self.geometry)
         self._write_metadata(seed if seed is not None else cfg.run.seed, source)
@@ -146,27 +168,11 @@ class McapRunLogger:
         self._last_weights: np.ndarray | None = None
         self._trials: dict[int, tuple[int, int, str]] = {}
         self._closed = False
+        self._failed = False
+        """A write failed (reported then); `close` then finishes what it can."""
         atexit.register(self.close)
 
     # -- setup ----------------------------------------------------------------------------------
-    def _channels(self) -> dict[str, foxglove.Channel]:
-        ctx = self._ctx
-        fds = {cls: build_file_descriptor_set(cls).SerializeToString()
-               for cls in (SceneUpdate, FrameTransforms, Log)}
-        n = self.cfg.controller.n_cells
-        return {
-            "/scene": _proto_channel(ctx, "/scene", "foxglove.SceneUpdate", fds[SceneUpdate]),
-            "/tf": _proto_channel(ctx, "/tf", "foxglove.FrameTransforms", fds[FrameTransforms]),
-            "/leg/state": _proto_channel(ctx, "/leg/state", "elegant_mj.LegState", flat_schema(),
-                                         {name: unit for name, _, unit in LEG_STATE_FIELDS}),
-            "/controller": _proto_channel(ctx, "/controller", "elegant_mj.ControllerState",
-                                          flat_schema(),
-                                          {name: unit for name, _, unit in CONTROLLER_FIELDS}),
-            "/reflex": _proto_channel(ctx, "/reflex", "foxglove.Log", fds[Log]),
-            "/weights": _json_channel(ctx, "/weights", weights_schema(n)),
-            "/trial": _json_channel(ctx, "/trial", TRIAL_SCHEMA),
-        }
-
     def _write_metadata(self, seed: int, source: str) -> None:
         cfg = self.cfg
         cal = meta.calibration_dict(self.calibration)
@@ -183,15 +189,15 @@ class McapRunLogger:
             run["trials"] = str(cfg.run.trials)
         if cal is not None:
             run["stride_m"] = str(cal.get("stride_m"))
-        self._w.write_metadata("run", run)
-        self._w.write_metadata("config", meta.flat_config(cfg))
-        self._w.write_metadata("versions", meta.package_versions())
-        self._w.attach(log_time=0, create_time=0, name="config.toml",
-                       media_type="application/toml", data=meta.config_toml(cfg))
+        self._w.add_metadata("run", run)
+        self._w.add_metadata("config", meta.flat_config(cfg))
+        self._w.add_metadata("versions", meta.package_versions())
+        self._w.add_attachment(log_time=0, create_time=0, name="config.toml",
+                               media_type="application/toml", data=meta.config_toml(cfg))
         if cal is not None:
-            self._w.attach(log_time=0, create_time=0, name="calibration.json",
-                           media_type="application/json",
-                           data=json.dumps(cal, indent=2).encode())
+            self._w.add_attachment(log_time=0, create_time=0, name="calibration.json",
+                                   media_type="application/json",
+                                   data=json.dumps(cal, indent=2).encode())
         self._w.flush()
 
     # -- resume ---------------------------------------------------------------------------------
@@ -211,8 +217,7 @@ class McapRunLogger:
         if prev is None:
             return
         with signals_held():
-            last = R.copy_before(prev, lambda topic, data, t: self._log[topic](data, t, None),
-                                 first, self._note_copied)
+            last = R.copy_before(prev, self._add, first, self._note_copied)
             self._w.flush()
         if last:
             self._next_ns = self._start_after(last)
@@ -315,45 +320,56 @@ class McapRunLogger:
             try:
                 self._write(before, rows, frame_ns, after)
                 self._w.flush()
-            except RuntimeError:  # the SDK's refusal after a failed write: report the cause
-                self._failures.check()
-                raise
-        self._failures.check()
+            except OSError as exc:  # a full disk, a file too large: named, in one line
+                self._failed = True
+                raise OSError(exc.errno, exc.strerror or str(exc), str(self.path)) from None
         self._errors = errors
         if changed:
             self._last_weights = w
         self._trials[index] = (start, end, str(record["outcome"]))
         self._next_ns = self._start_after(end)
 
+    def _add(self, topic: str, data: bytes, log_ns: int) -> None:
+        """One message, published at its log time, numbered per channel from 1."""
+        seq = self._seq[topic]
+        self._w.add_message(self._ids[topic], log_ns, data, log_ns, seq)
+        self._seq[topic] = seq + 1
+
+    def _add(self, topic: str, data: bytes, log_ns: int) -> None:
+        """One message, published at its log time, numbered per channel from 1."""
+        seq = self._seq[topic]
+        self._w.add_message(self._ids[topic], log_ns, data, log_ns, seq)
+        self._seq[topic] = seq + 1
+
     def _write(self, before: list[tuple[int, str, bytes]], rows: np.ndarray | None,
                frame_ns: np.ndarray, after: list[tuple[int, str, bytes]]) -> None:
-        log = self._log
+        """The trial's messages as one block: `before`, then the frames, each of `after`
+        right after the frames of its time or before it."""
+        block = Block()
+        seq, ids = self._seq, self._ids
+
+        def one(topic: str, data: bytes, t: int) -> None:
+            block.message(ids[topic], seq[topic], t, data)
+            seq[topic] += 1
+
         for t, topic, data in before:
-            log[topic](data, t, None)
-        times = frame_ns.tolist()
-        j = 0
+            one(topic, data, t)
         if rows is not None:
-            data = rows.tobytes()
-            width = rows.shape[1]
-            (a0, a1), (b0, b1), (c0, c1) = self._encoder.bounds
-            tf, st, ct = log["/tf"], log["/leg/state"], log["/controller"]
+            channels = [ids[t] for t in FRAME_TOPICS]
+            records, starts = message_rows(rows, self._encoder.bounds, channels,
+                                           [seq[t] for t in FRAME_TOPICS], frame_ns)
             cuts = np.searchsorted(frame_ns, [t for t, _, _ in after], side="right").tolist()
-            i = 0
-            for stop in [*cuts, len(times)]:
-                # The hot loop: three library calls per frame, nothing else.
-                for k in range(i, stop):
-                    o = k * width
-                    t = times[k]
-                    tf(data[o + a0:o + a1], t, None)
-                    st(data[o + b0:o + b1], t, None)
-                    ct(data[o + c0:o + c1], t, None)
-                i = max(i, stop)
-                if j < len(after):
-                    t, topic, body = after[j]
-                    log[topic](body, t, None)
-                    j += 1
-        for t, topic, body in after[j:]:
-            log[topic](body, t, None)
+            inserts = []
+            for k, (t, topic, body) in zip(cuts, after, strict=True):
+                inserts.append((k, ids[topic], seq[topic], t, body))
+                seq[topic] += 1
+            block.rows(records, starts, channels, frame_ns, inserts)
+            for topic in FRAME_TOPICS:
+                seq[topic] += len(rows)
+        else:
+            for t, topic, body in after:
+                one(topic, body, t)
+        self._w.add_block(block)
 
     def _end_record(self, index: int, kind: str, summary: dict[str, Any],
                     reflexes: list[dict[str, Any]], start: int, end: int,
@@ -368,30 +384,26 @@ class McapRunLogger:
                     "duration_s": (end - start) / 1e9})
         return rec
 
-    def flush(self) -> None:
-        """Every `trial()` already ends with a flush to the OS; this is for symmetry."""
-
     def close(self) -> None:
         """Finish the file (summary, footer). Safe to call twice, and after any error."""
         if self._closed:
             return
         self._closed = True
         atexit.unregister(self.close)
-        try:
-            with contextlib.suppress(Exception):
-                self._adopt_previous(None)  # a resumed run with no new trial keeps the old ones
-            with contextlib.suppress(Exception):
-                self._w.write_metadata("trials", {
-                    str(k): f"{s / 1e9:.3f} {e / 1e9:.3f} {o}"
-                    for k, (s, e, o) in sorted(self._trials.items())})
-            with signals_held():
-                try:
-                    self._w.close()
-                except RuntimeError:
-                    if self._failures.first is None:
-                        raise  # a failed write was reported already; the file is recoverable
-        finally:
-            self._failures.remove()
+        with contextlib.suppress(Exception):
+            self._adopt_previous(None)  # a resumed run with no new trial keeps the old ones
+        with contextlib.suppress(Exception):
+            self._w.add_metadata("trials", {
+                str(k): f"{s / 1e9:.3f} {e / 1e9:.3f} {o}"
+                for k, (s, e, o) in sorted(self._trials.items())})
+        with signals_held():
+            try:
+                self._w.finish()
+            except OSError:
+                if not self._failed:
+                    raise  # else reported already; the file is recoverable
+            finally:
+                self._file.close()
 
     def __enter__(self) -> McapRunLogger:
         return self

@@ -1,16 +1,14 @@
-"""Fixed-layout protobuf payloads filled from numpy columns: the one hand-written piece.
+"""Fixed-layout protobuf payloads filled from numpy columns (hand-written, with `writer`).
 
-Why. foxglove-sdk's `Channel.log` takes about 1.3-2.5 us per message and the mcap package's
-`Writer.add_message` about 6 us (measured from Python, see docs/FOXGLOVE.md "Cost"); building
-each message with the protobuf runtime costs another 3-12 us. A logged frame has three
-messages and the closed loop spends about 42 us of CPU per 50 Hz frame, so the encoding must
-cost well under a microsecond per message (it costs 0.35 us per frame).
+Why. Building each message with the protobuf runtime costs 3-12 us, and a logged frame has
+three messages against the about 33 us the closed loop spends on a 50 Hz frame, so the encoding
+must cost well under a microsecond per message (docs/FOXGLOVE.md, Cost).
 
 A `Template` lays out one frame's messages once, field by field against their descriptors (so
 field numbers and types come from the schemas, not from this file), with every per-frame field
 at a fixed byte offset and width; `fill` then writes a whole trial of frames as a few strided
-numpy column writes. The bytes are ordinary protobuf (any decoder reads them) and are handed to
-the library's writer one message at a time.
+numpy column writes. The bytes are ordinary protobuf (any decoder reads them);
+`writer.message_rows` wraps each frame's three in MCAP message records, a trial at a time.
 """
 
 from __future__ import annotations
