@@ -172,6 +172,12 @@ def open_stream(path: str | Path) -> IO[str]:
     return open(path, "w", encoding="utf-8")
 
 
+def open_binary_stream(path: str | Path) -> IO[bytes]:
+    """A new binary file written as a command goes (log.mcap, record by record); replaces an
+    old one."""
+    return open(path, "wb")
+
+
 def truncate(path: str | Path, size: int) -> None:
     """Cut one of the project's growing files back to its checked prefix."""
     os.truncate(path, size)

@@ -41,7 +41,7 @@ def _write_log(path: Path, trials: int = 3) -> Path:
     cal = calibrate(cfg)
     runner = TrialRunner(cfg, params_for(cfg, cal), seed=cfg.run.seed,
                          log_every=log_every_for(cfg))
-    with McapRunLogger(path, cfg, calibration=cal, resume=False, install_sigterm=False) as lg:
+    with McapRunLogger(path, cfg, calibration=cal, resume=False) as lg:
         for k in range(1, trials + 1):
             lg.trial(k, runner.run(d0_for_trial(cfg, cfg.run.seed, k - 1)), runner.weights)
     return path

@@ -37,7 +37,7 @@ from mcap_protobuf.schema import build_file_descriptor_set
 
 from elegant_mj import __version__
 from elegant_mj.config import Config
-from elegant_mj.files import remove, signals_held
+from elegant_mj.files import open_binary_stream, remove, signals_held
 from elegant_mj.logs import metadata as meta
 from elegant_mj.logs import resume as R
 from elegant_mj.logs.encode import FRAME_TOPICS, FrameEncoder
@@ -144,7 +144,7 @@ class McapRunLogger:
             raise LogFileError(f"cannot create {self.path}: {exc.strerror or exc}") from None
         self._prev_info: R.PreviousLog | None = None
         try:
-            self._file = open(self.path, "wb")
+            self._file = open_binary_stream(self.path)
         except OSError as exc:
             raise LogFileError(f"cannot create {self.path}: {exc.strerror or exc}") from None
         # Uncompressed chunks: zstd would cost more per frame than the rest of the logging
