@@ -82,7 +82,9 @@ def test_messages_are_those_of_the_sdk_writer(log_path: Path) -> None:
     # there with its value, and the config.toml attachment is the configuration's.
     assert after["metadata"].keys() == before["metadata"].keys()
     for name, entries in before["metadata"].items():
-        assert entries.items() <= after["metadata"][name].items(), name
+        if name != "config":  # the configuration's fields change with the schema
+            assert entries.items() <= after["metadata"][name].items(), name
+    assert after["metadata"]["config"] == meta.flat_config(Config())
     assert after["attachments"].keys() == before["attachments"].keys()
     for name, (media, log_time, crc) in before["attachments"].items():
         assert after["attachments"][name][:2] == [media, log_time], name
