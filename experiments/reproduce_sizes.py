@@ -3,47 +3,83 @@ check that a resumed reproduction keeps the sizes it was started with."""
 
 from __future__ import annotations
 
-import copy
 import json
-import os
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
-from elegant_mj.config import Config
-from elegant_mj.errors import ConfigError, ResumeError
+from elegant_mj.experiments.sizes import env_layer, resolve
 
-QUICK: dict[str, dict[str, Any]] = {
-    "quick_learning": {"seeds": 4, "trials": 120},
+from elegant_mj.config import Config
+from elegant_mj.config.declare import COUNT, SCALE, param
+from elegant_mj.errors import ResumeError
+
+
+@dataclass(frozen=True)
+class QuickLearningSizes:
+    """Experiment 1 (§4.1)."""
+
+    seeds: int = param(4, unit="seeds", range=COUNT)
+    trials: int = param(120, unit="trials", range=COUNT)
+
+
+@dataclass(frozen=True)
+class FootstepVarianceSizes:
+    """Experiment 2 (§4.2): per height, seeds trained, then `post_trials` recorded frozen;
+    the unadapted baseline's trials and seeds per height."""
+
+    seeds: int = param(2, unit="seeds", range=COUNT)
+    trials: int = param(100, unit="trials", range=COUNT)
+    post_trials: int = param(40, unit="trials", range=COUNT)
+    heights: list[float] = param([0.2, 0.6, 1.0, 1.4], unit="u", range=SCALE, min_items=1,
+                                 decimals=1)
+    """Obstacle heights (scale = height / 1.0 u); each names its runs `h0.2-...`."""
+    baseline_trials: int = param(40, unit="trials", range=COUNT)
+    baseline_seeds: int = param(1, unit="seeds", range=COUNT)
+
+
+@dataclass(frozen=True)
+class WeightsSizeSizes:
+    """Experiment 3 (§4.3): per scale, seeds trained; weights kept after `snapshots` trials."""
+
+    seeds: int = param(2, unit="seeds", range=COUNT)
+    trials: int = param(120, unit="trials", range=COUNT)
+    scales: list[float] = param([0.6, 1.1, 1.4], range=SCALE, min_items=1, decimals=1)
+    """Obstacle scales; each names its runs `s0.6-...`."""
+    snapshots: list[int] = param([60], unit="trials", range=COUNT)
+    frozen_trials: int = param(40, unit="trials", range=COUNT)
+    """Frozen test trials (learning off) of every 1.4 run after each length, for "no solution
+    with perfect performance"; the quick run's 40 are fewer than the 200 that claim needs, so
+    it shows the numbers but grades it n/a (200 would add a quarter to its physics)."""
+
+
+PRESETS: dict[str, dict[str, Any]] = {
     # Four of the seven heights and 40 recorded trials: Experiment 2 was 69 % of the quick
     # run's physics (8.4 of 12.25 M steps) and is 4.1 M now, so that the whole quick run fits
     # its time budget (issue 13: 22 s warm on two cores); it still grades every claim, at
     # smoke-test power (>= 3 heights for the height-trend claim).
-    "footstep_variance": {"seeds": 2, "trials": 100, "post_trials": 40,
-                          "heights": [0.2, 0.6, 1.0, 1.4],
-                          "baseline_trials": 40, "baseline_seeds": 1},
-    # 40 frozen test trials: fewer than the 200 the "no perfect solution" claim needs, so
-    # the quick run shows its numbers but grades it n/a (200 would add a quarter to its
-    # physics).
-    "weights_size": {"seeds": 2, "trials": 120, "scales": [0.6, 1.1, 1.4], "snapshots": [60],
-                     "frozen_trials": 40},
+    "quick": {"quick_learning": QuickLearningSizes(),
+              "footstep_variance": FootstepVarianceSizes(),
+              "weights_size": WeightsSizeSizes()},
+    "full": {
+        # 20 seeds: one seed is a 5% step in a share of seeds, so that the claims about every
+        # run ("no more mistakes after about 100 trials") can tell "a few seeds" from "many".
+        "quick_learning": QuickLearningSizes(seeds=20, trials=150),
+        # The paper records (Exp. 2) and snapshots (Exp. 3) "after learning had converged"
+        # without a trial count; 300 training trials leave room for our learning, whose last
+        # error in Experiment 1 comes around trial 80-130, to converge before that.
+        "footstep_variance": FootstepVarianceSizes(
+            seeds=5, trials=300, post_trials=200, heights=[0.2, 0.4, 0.6, 0.8, 1.0, 1.2, 1.4],
+            baseline_trials=200, baseline_seeds=2),
+        # 10 seeds per scale; 600 trials with snapshots after 150 and 300: the 1.1 and 1.4
+        # verdicts disagree with the paper, and the snapshots say whether that depends on
+        # training length.
+        "weights_size": WeightsSizeSizes(seeds=10, trials=600, snapshots=[150, 300],
+                                         frozen_trials=200),
+    },
 }
-FULL: dict[str, dict[str, Any]] = {
-    # 20 seeds: one seed is a 5% step in a share of seeds, so that the claims about every run
-    # ("no more mistakes after about 100 trials") can tell "a few seeds" from "many".
-    "quick_learning": {"seeds": 20, "trials": 150},
-    # The paper records (Exp. 2) and snapshots (Exp. 3) "after learning had converged" without
-    # a trial count; 300 training trials leave room for our learning, whose last error in
-    # Experiment 1 comes around trial 80-130, to converge before that.
-    "footstep_variance": {"seeds": 5, "trials": 300, "post_trials": 200,
-                          "heights": [0.2, 0.4, 0.6, 0.8, 1.0, 1.2, 1.4],
-                          "baseline_trials": 200, "baseline_seeds": 2},
-    # 10 seeds per scale; 600 trials with snapshots after 150 and 300: the 1.1 and 1.4 verdicts
-    # disagree with the paper, and the snapshots say whether that depends on training length.
-    # After each length, every 1.4 run takes 200 frozen test trials (learning off) for "no
-    # solution with perfect performance".
-    "weights_size": {"seeds": 10, "trials": 600, "scales": [0.6, 1.1, 1.4],
-                     "snapshots": [150, 300], "frozen_trials": 200},
-}
+QUICK = {k: asdict(v) for k, v in PRESETS["quick"].items()}
+FULL = {k: asdict(v) for k, v in PRESETS["full"].items()}
 SIZES_ENV = "ELEGANT_MJ_REPRODUCE_SIZES"
 """JSON overrides of the sizes, e.g. '{"quick_learning": {"seeds": 2}}' (for tests and for
 trying other sizes from the command line; they are recorded in results.json and the report)."""
@@ -51,49 +87,13 @@ trying other sizes from the command line; they are recorded in results.json and 
 EXP1_SCALE = 1.2
 DIRS = {"quick_learning": "exp1_quick_learning", "footstep_variance": "exp2_footstep_variance",
         "weights_size": "exp3_weights_vs_size"}
-_INT_KEYS = ("seeds", "trials", "post_trials", "baseline_trials", "baseline_seeds",
-             "frozen_trials")
 
 
 def resolve_sizes(full: bool, sizes: dict[str, dict[str, Any]] | None = None) -> dict[str, Any]:
-    """The preset's sizes, overridden by $ELEGANT_MJ_REPRODUCE_SIZES, then by `sizes`."""
-    out = copy.deepcopy(FULL if full else QUICK)
-    layers: list[dict[str, Any]] = []
-    env = os.environ.get(SIZES_ENV)
-    if env:
-        try:
-            layers.append(json.loads(env))
-        except ValueError as exc:
-            raise ConfigError(f"${SIZES_ENV} is not valid JSON: {exc}") from None
-    if sizes:
-        layers.append(sizes)
-    for layer in layers:
-        if not isinstance(layer, dict):
-            raise ConfigError("sizes must map experiment names to dicts")
-        for exp, values in layer.items():
-            if exp not in out or not isinstance(values, dict):
-                raise ConfigError(f"unknown experiment in sizes: {exp!r} "
-                                  f"(choose from {', '.join(out)})")
-            for k, v in values.items():
-                if k not in out[exp]:
-                    raise ConfigError(f"unknown size {exp}.{k} (choose from "
-                                      f"{', '.join(out[exp])})")
-                out[exp][k] = v
-    for exp, values in out.items():
-        for k in _INT_KEYS:
-            if k in values and (not isinstance(values[k], int) or values[k] < 1):
-                raise ConfigError(f"size {exp}.{k} must be a positive integer, got {values[k]!r}")
-        snaps = values.get("snapshots", [])
-        if not isinstance(snaps, list) or not all(isinstance(t, int) and t > 0 for t in snaps):
-            raise ConfigError(f"size {exp}.snapshots must list positive trial counts, got "
-                              f"{snaps!r}")
-        for k in ("heights", "scales"):
-            v = values.get(k, [0.2])
-            if not (isinstance(v, list) and v and all(
-                    isinstance(x, int | float) and not isinstance(x, bool) and 0.2 <= x <= 1.5
-                    for x in v)):
-                raise ConfigError(f"size {exp}.{k} must list numbers in [0.2, 1.5], got {v!r}")
-    return out
+    """The preset's sizes, overridden by $ELEGANT_MJ_REPRODUCE_SIZES, then by `sizes`; every
+    value checked against its declaration."""
+    presets = PRESETS["full" if full else "quick"]
+    return resolve(presets, [env_layer(SIZES_ENV, list(presets)), sizes or {}])
 
 
 SIZES_FILE = "sizes.json"

@@ -18,7 +18,7 @@ from elegant_mj.controllers.encoder import encode_cell, range_to_strides
 from elegant_mj.controllers.learning import learn
 
 from elegant_mj.config import Config, ControllerConfig, physics_key
-from elegant_mj.config.schema import _CHOICES
+from elegant_mj.config.validate import DECLARED
 from elegant_mj.sim.params import NOT_FROM_CONTROLLER, stepper_params
 
 
@@ -189,7 +189,7 @@ def test_every_controller_setting_reaches_the_controller_or_the_calibration():
         if f.name == "gate_scaled":
             continue  # acts through the measured gate gain: tests/test_study_conditions.py
         if isinstance(old, str):
-            new = next(v for v in _CHOICES[f"controller.{f.name}"] if v != old)
+            new = next(v for v in DECLARED[f"controller.{f.name}"][1].choices if v != old)
         else:
             new = old + 1 if isinstance(old, int) else old * 1.5 + 0.01
         setattr(cfg.controller, f.name, new)

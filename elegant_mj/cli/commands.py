@@ -120,6 +120,10 @@ def _cmd_reproduce(args: argparse.Namespace) -> None:
     from elegant_mj.experiments.reproduce import reproduce
 
     workers, address = _workers(args.workers), _address(args)
+    if args.extended:  # every study's sizes checked before the reproduction runs
+        from elegant_mj.experiments.studies.run import all_sizes
+
+        all_sizes(args.full)
     with claim(args.out, "reproduce") as out:
         cfg = _resolve(args, _resume_base(args, out))
         reproduce(cfg, out, full=args.full, workers=workers, backend=args.backend,

@@ -7,6 +7,9 @@ import sys
 from typing import Any, NoReturn
 
 from elegant_mj import __version__
+from elegant_mj.config.declare import SCALE
+
+SCALE_HELP = f"obstacle scale, {SCALE.dash()} (trial.scale)"
 
 
 class _Parser(argparse.ArgumentParser):
@@ -61,7 +64,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = ap.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     p = sub.add_parser("learn", help="one learning run")
-    p.add_argument("--scale", type=_float, help="obstacle scale, 0.2-1.5 (trial.scale)")
+    p.add_argument("--scale", type=_float, help=SCALE_HELP)
     p.add_argument("--trials", type=_int, help="number of trials (run.trials)")
     p.add_argument("--seed", type=_int, help="seed (run.seed)")
     p.add_argument("--out", required=True, metavar="DIR",
@@ -124,7 +127,7 @@ def build_parser() -> argparse.ArgumentParser:
     msub = p.add_subparsers(dest="model_command", required=True, parser_class=_Parser)
     e = msub.add_parser("export", help="write the compiled scene as one MJCF file")
     e.add_argument("path", metavar="PATH.xml", help="file to write")
-    e.add_argument("--scale", type=_float, help="obstacle scale, 0.2-1.5 (trial.scale)")
+    e.add_argument("--scale", type=_float, help=SCALE_HELP)
     _config_args(e)
 
     p = sub.add_parser("bench", help="print throughput figures as JSON")
@@ -153,7 +156,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "random: uniform Lift (default: %(default)s)")
     p.add_argument("--episodes", type=_int, default=1,
                    help="episodes (trials) to run (default: %(default)s)")
-    p.add_argument("--scale", type=_float, help="obstacle scale, 0.2-1.5 (trial.scale)")
+    p.add_argument("--scale", type=_float, help=SCALE_HELP)
     p.add_argument("--seed", type=_int,
                    help="seed of start distances, noise and the random policy (run.seed; "
                         "default: the configuration's)")

@@ -9,6 +9,7 @@ from __future__ import annotations
 import hashlib
 import json
 from pathlib import Path
+from typing import Any
 
 from elegant_mj.config.io import (
     apply_overrides,
@@ -31,7 +32,7 @@ from elegant_mj.config.schema import (
     TrialConfig,
     WorldConfig,
 )
-from elegant_mj.config.validate import validate
+from elegant_mj.config.validate import DECLARED, validate
 from elegant_mj.errors import ConfigError
 
 __all__ = [
@@ -63,7 +64,7 @@ def resolve(preset: str = "default", config_file: str | Path | None = None,
             overrides: list[str] | None = None) -> Config:
     """Preset, then TOML file, then `--set` overrides, then validation."""
     if preset not in PRESETS:
-        raise ConfigError(f"unknown preset {preset!r} (choose from default, paper)")
+        raise ConfigError(f"unknown preset {preset!r} (choose from {', '.join(PRESETS)})")
     cfg = PRESETS[preset]()
     if config_file is not None:
         cfg = load_toml(config_file, base=cfg if preset != "default" else None)
@@ -71,24 +72,26 @@ def resolve(preset: str = "default", config_file: str | Path | None = None,
     return validate(cfg)
 
 
+CALIBRATION_VERSION = 3
+"""Bumped when the calibration itself changes (what it measures or how), so that cached
+calibrations of older code are not used. Part of every cache key: changing it invalidates
+every user's calibration cache."""
+
+
 def physics_key(cfg: Config) -> str:
-    """Hash of everything that determines the calibration (amplitudes and stride length):
-    the model and CPG fields, and the MJCF files themselves."""
-    c = cfg.controller
+    """Hash of everything that determines the calibration (amplitudes and stride length): the
+    fields declared `calibration=True` (the model section and the CPG's shape), and the MJCF
+    files themselves."""
     from elegant_mj.models import models_dir
 
     models = models_dir()
     xml = {p.name: hashlib.sha256(p.read_bytes()).hexdigest()
            for p in sorted(models.glob("*.xml"))}
-    relevant = {
-        "mjcf": xml,
-        "model": to_dict(cfg)["model"],
-        "controller": {k: getattr(c, k) for k in (
-            "period", "softness", "tonic_bl", "bl_max", "peak_height", "lift_reflex_height",
-            "pp_lift_height")},
-        "version": 3,
-    }
-    if cfg.world.kind != "physical":  # the physical world's keys stay as they were
-        relevant["world"] = to_dict(cfg)["world"]
+    relevant: dict[str, Any] = {"mjcf": xml, "version": CALIBRATION_VERSION}
+    for key, (_f, p) in DECLARED.items():
+        section, name = key.split(".") if "." in key else ("", key)
+        # The world section counts in the kinematic world only: physical keys stay as they were.
+        if p.calibration and (section != "world" or cfg.world.kind != "physical"):
+            relevant.setdefault(section, {})[name] = getattr(getattr(cfg, section), name)
     blob = json.dumps(relevant, sort_keys=True).encode()
     return hashlib.sha256(blob).hexdigest()[:16]

@@ -10,6 +10,7 @@ from typing import Any
 
 import tomli_w
 
+from elegant_mj.config.declare import coerce
 from elegant_mj.config.presets import PRESETS
 from elegant_mj.config.schema import Config
 from elegant_mj.errors import ConfigError
@@ -30,45 +31,6 @@ def _field_types(obj: Any) -> dict[str, Any]:
     return {f.name: f for f in fields(obj)}
 
 
-def _coerce(path: str, current: Any, value: Any) -> Any:
-    """Coerce `value` to the type of the field's current value, or raise ConfigError."""
-    if isinstance(current, bool):
-        if isinstance(value, bool):
-            return value
-        if isinstance(value, str) and value.lower() in ("true", "false", "1", "0", "yes", "no"):
-            return value.lower() in ("true", "1", "yes")
-        raise ConfigError(f"{path} must be true or false, got {value!r}")
-    if isinstance(current, int):
-        if isinstance(value, bool):
-            raise ConfigError(f"{path} must be an integer, got {value!r}")
-        if isinstance(value, int):
-            return value
-        if isinstance(value, float) and value.is_integer():
-            return int(value)
-        if isinstance(value, str):
-            try:
-                return int(value)
-            except ValueError:
-                pass
-        raise ConfigError(f"{path} must be an integer, got {value!r}")
-    if isinstance(current, float):
-        if isinstance(value, bool):
-            raise ConfigError(f"{path} must be a number, got {value!r}")
-        if isinstance(value, int | float):
-            return float(value)
-        if isinstance(value, str):
-            try:
-                return float(value)
-            except ValueError:
-                pass
-        raise ConfigError(f"{path} must be a number, got {value!r}")
-    if isinstance(current, str):
-        if isinstance(value, str):
-            return value
-        raise ConfigError(f"{path} must be a string, got {value!r}")
-    raise ConfigError(f"{path} cannot be set")  # pragma: no cover
-
-
 def set_value(cfg: Config, path: str, value: Any) -> None:
     """Set one field by its dotted path (`controller.epsilon`), coercing and checking its type."""
     parts = path.split(".")
@@ -83,7 +45,7 @@ def set_value(cfg: Config, path: str, value: Any) -> None:
             current = getattr(obj, part)
             if dataclasses.is_dataclass(current):
                 raise ConfigError(f"{path} is a section; set one of its fields")
-            setattr(obj, part, _coerce(path, current, value))
+            setattr(obj, part, coerce(path, known[part], value))
         else:
             obj = getattr(obj, part)
             if not dataclasses.is_dataclass(obj):
@@ -166,7 +128,8 @@ def load_toml(path: str | Path, base: Config | None = None, what: str = "config 
     data = read_toml(p, what)
     preset = data.get("preset")
     if preset is not None and (not isinstance(preset, str) or preset not in PRESETS):
-        raise ConfigError(f"preset in {p} must be one of default, paper, got {short_repr(preset)}")
+        raise ConfigError(f"preset in {p} must be one of {', '.join(PRESETS)}, got "
+                          f"{short_repr(preset)}")
     if base is None:
         base = PRESETS[preset or "default"]()
     try:

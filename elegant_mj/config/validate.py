@@ -2,30 +2,22 @@
 
 from __future__ import annotations
 
-import math
-
 from elegant_mj.config.compare import flatten as _flatten
+from elegant_mj.config.declare import check, declared
 from elegant_mj.config.io import to_dict
-from elegant_mj.config.schema import _CHOICES, _RANGES, Config
+from elegant_mj.config.schema import Config
 from elegant_mj.errors import ConfigError
+
+DECLARED = declared(Config)
+"""Every field of the configuration by dotted path, with its declaration."""
 
 
 def validate(cfg: Config) -> Config:
-    """Check every field's range and the relations between fields; raise ConfigError."""
+    """Check every field against its declaration (range, choices) and the relations between
+    fields; raise ConfigError."""
     flat = _flatten(to_dict(cfg))
-    for key, value in flat.items():
-        if key in _RANGES:
-            lo, hi, lo_inc, hi_inc = _RANGES[key]
-            if isinstance(value, float) and not math.isfinite(value):
-                raise ConfigError(f"{key} must be a finite number, got {value}")
-            ok_lo = value >= lo if lo_inc else value > lo
-            ok_hi = value <= hi if hi_inc else value < hi
-            if not (ok_lo and ok_hi):
-                lb = "[" if lo_inc else "("
-                rb = "]" if hi_inc else ")"
-                raise ConfigError(f"{key} = {value} is out of range {lb}{lo:g}, {hi:g}{rb}")
-        if key in _CHOICES and value not in _CHOICES[key]:
-            raise ConfigError(f"{key} = {value!r} is not one of {', '.join(_CHOICES[key])}")
+    for key, (_f, p) in DECLARED.items():
+        check(key, flat[key], p)
     c = cfg.controller
     if c.bl_min > c.bl_max:
         raise ConfigError(f"controller.bl_min ({c.bl_min}) exceeds controller.bl_max ({c.bl_max})")

@@ -126,8 +126,8 @@ def load(obstacle_scale: float | None = None, seed: int | None = None,
     """The elegant-stepping dm_control environment (docs/ENV.md).
 
     Args:
-      obstacle_scale: obstacle scale in [0.2, 1.5] (sets `trial.scale`; default: the
-        configuration's, 1.2).
+      obstacle_scale: obstacle scale, within `trial.scale`'s declared range (sets
+        `trial.scale`; default: the configuration's).
       seed: seed of the batch runner's start sequence (sets `run.seed`; default 0).
       **options:
         config: an `elegant_mj.config.Config` (copied, never changed);

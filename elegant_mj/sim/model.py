@@ -16,6 +16,7 @@ import mujoco
 import numpy as np
 
 from elegant_mj.config import Config
+from elegant_mj.config.declare import SCALE
 from elegant_mj.files import write_text_atomic
 from elegant_mj.models import models_dir
 
@@ -121,8 +122,8 @@ def build_spec(cfg: Config, obstacles: list[Obstacle] | None = None,
         spec.option.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_MIDPHASE)
     x = FIRST_OBSTACLE_LOCAL_M * k
     for i, ob in enumerate(obstacles):
-        if not (0.2 <= ob.scale <= 1.5) or not math.isfinite(ob.scale):
-            raise ValueError(f"obstacle scale {ob.scale} is outside [0.2, 1.5]")
+        if not math.isfinite(ob.scale) or ob.scale not in SCALE:
+            raise ValueError(f"obstacle scale {ob.scale} is outside {SCALE}")
         x += ob.gap_u * m.unit_length if i else 0.0
         w = ob.width_u * m.unit_length
         h = ob.height_u * m.unit_length

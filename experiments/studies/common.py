@@ -17,9 +17,12 @@ from typing import Any
 import numpy as np
 
 from elegant_mj.config import Config, set_value, to_dict
+from elegant_mj.config.declare import COUNT, Range
 from elegant_mj.errors import ConfigError
 from elegant_mj.files import write_text_atomic
 
+SEEDS = Range(2, COUNT.hi)
+"""Seeds of a study: its CIs are over seeds, so at least 2."""
 CRITERION_WINDOW = 50
 CRITERION_RATE = 0.05
 """Learned: the error rate over the last 50 trials is at most 0.05 (at most 2 errors)."""

@@ -14,6 +14,7 @@ and how the course-trained weights differ from the single-obstacle ones.
 from __future__ import annotations
 
 import time
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
@@ -26,12 +27,24 @@ from elegant_mj.experiments import report as R
 from elegant_mj.experiments.studies import common as U
 
 from elegant_mj.config import Config
+from elegant_mj.config.declare import COUNT, param
 from elegant_mj.files import save_figure
 
 GROUPS = {"course": "trained on courses", "single": "trained on one obstacle (transfer)",
           "untrained": "untrained (w = 0)"}
-SIZES = {"quick": {"seeds": 2, "course_trials": 30, "single_trials": 100, "test_trials": 10},
-         "full": {"seeds": 10, "course_trials": 150, "single_trials": 300, "test_trials": 50}}
+
+
+@dataclass(frozen=True)
+class Sizes:
+    seeds: int = param(2, unit="seeds", range=U.SEEDS)
+    course_trials: int = param(30, unit="trials", range=COUNT)
+    single_trials: int = param(100, unit="trials", range=COUNT)
+    test_trials: int = param(10, unit="trials", range=COUNT)
+
+
+PRESETS = {"quick": Sizes(),
+           "full": Sizes(seeds=10, course_trials=150, single_trials=300, test_trials=50)}
+SIZES = {k: asdict(v) for k, v in PRESETS.items()}
 HEIGHT_BINS = ((0.4, 0.6), (0.6, 0.8), (0.8, 1.0), (1.0, 1.2), (1.2, 1.4))
 
 

@@ -10,6 +10,7 @@ w = 0 on the same seeds (the same starts), so conditions are compared seed by se
 
 from __future__ import annotations
 
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
@@ -22,6 +23,7 @@ from elegant_mj.experiments import report as R
 from elegant_mj.experiments.studies import common as U
 
 from elegant_mj.config import Config
+from elegant_mj.config.declare import COUNT, SCALE, param
 from elegant_mj.files import save_figure
 
 CONDITIONS: dict[str, dict[str, Any]] = {
@@ -41,8 +43,18 @@ LABELS = {
     "no_trace": "stance gate, no eligibility trace", "phase_unscaled": "Phase pulse, unscaled",
     "swing_unscaled": "swing gate, unscaled", "untrained": "untrained (no learning)",
 }
-SIZES = {"quick": {"seeds": 3, "trials": 100, "scales": [1.2]},
-         "full": {"seeds": 10, "trials": 300, "scales": [0.8, 1.2, 1.4]}}
+
+
+@dataclass(frozen=True)
+class Sizes:
+    seeds: int = param(3, unit="seeds", range=U.SEEDS)
+    trials: int = param(100, unit="trials", range=COUNT)
+    scales: list[float] = param([1.2], range=SCALE, min_items=1, decimals=1)
+    """Obstacle scales; each names its runs `...-scale1.2-...`."""
+
+
+PRESETS = {"quick": Sizes(), "full": Sizes(seeds=10, trials=300, scales=[0.8, 1.2, 1.4])}
+SIZES = {k: asdict(v) for k, v in PRESETS.items()}
 
 
 def _name(cond: str, scale: float, seed: int) -> str:

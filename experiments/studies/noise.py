@@ -11,6 +11,7 @@ noise.
 
 from __future__ import annotations
 
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
@@ -24,6 +25,7 @@ from elegant_mj.experiments import report as R
 from elegant_mj.experiments.studies import common as U
 
 from elegant_mj.config import Config
+from elegant_mj.config.declare import COUNT, SCALE, param
 from elegant_mj.files import save_figure
 
 CONDITIONS: dict[str, dict[str, Any]] = {
@@ -39,8 +41,18 @@ CONDITIONS: dict[str, dict[str, Any]] = {
 }
 SIGMAS = [("clean", 0.0), ("sigma0.05", 0.05), ("sigma0.1", 0.1), ("sigma0.2", 0.2),
           ("sigma0.4", 0.4)]
-SIZES = {"quick": {"seeds": 2, "trials": 100, "post_trials": 40, "scale": 1.2},
-         "full": {"seeds": 10, "trials": 300, "post_trials": 200, "scale": 1.2}}
+
+
+@dataclass(frozen=True)
+class Sizes:
+    seeds: int = param(2, unit="seeds", range=U.SEEDS)
+    trials: int = param(100, unit="trials", range=COUNT)
+    post_trials: int = param(40, unit="trials", range=COUNT)
+    scale: float = param(1.2, range=SCALE)
+
+
+PRESETS = {"quick": Sizes(), "full": Sizes(seeds=10, trials=300, post_trials=200)}
+SIZES = {k: asdict(v) for k, v in PRESETS.items()}
 
 
 def _name(cond: str, seed: int) -> str:

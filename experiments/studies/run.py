@@ -8,7 +8,6 @@ resume, progress), analyses the saved runs, and writes `results.json`, its figur
 
 from __future__ import annotations
 
-import copy
 import json
 import os
 import time
@@ -16,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from elegant_mj.experiments import report as R
+from elegant_mj.experiments.sizes import env_layer, resolve
 from elegant_mj.experiments.studies import common as U
 from elegant_mj.experiments.studies import course, gating, noise
 
@@ -34,41 +34,19 @@ sizes from the command line; they are recorded in results.json and the report)."
 
 
 def sizes(name: str, full: bool, override: dict[str, Any] | None = None) -> dict[str, Any]:
-    """The preset's sizes, then $ELEGANT_MJ_STUDY_SIZES[name], then `override`; checked."""
-    mod = STUDIES[name]
-    sz = copy.deepcopy(mod.SIZES["full" if full else "quick"])
-    layers = []
-    env = os.environ.get(SIZES_ENV)
-    if env:
-        try:
-            allv = json.loads(env)
-        except ValueError as exc:
-            raise ConfigError(f"${SIZES_ENV} is not valid JSON: {exc}") from None
-        if not isinstance(allv, dict) or not all(isinstance(v, dict) for v in allv.values()):
-            raise ConfigError(f"${SIZES_ENV} must map study names to objects of sizes")
-        unknown = set(allv) - set(STUDIES)
-        if unknown:
-            raise ConfigError(f"${SIZES_ENV} names unknown studies {sorted(unknown)}")
-        layers.append(allv.get(name, {}))
-    layers.append(override or {})
-    for layer in layers:
-        for k, v in layer.items():
-            if k not in sz:
-                raise ConfigError(f"unknown size {name}.{k} (choose from {', '.join(sz)})")
-            sz[k] = v
-    for k, v in sz.items():
-        if k == "scales":
-            if not isinstance(v, list) or not v or not all(
-                    isinstance(x, int | float) and 0.2 <= x <= 1.5 for x in v):
-                raise ConfigError(f"size {name}.scales must list scales in [0.2, 1.5]")
-        elif k == "scale":
-            if not isinstance(v, int | float) or not 0.2 <= v <= 1.5:
-                raise ConfigError(f"size {name}.scale must be in [0.2, 1.5], got {v!r}")
-        elif not isinstance(v, int) or isinstance(v, bool) or v < 1:
-            raise ConfigError(f"size {name}.{k} must be a positive integer, got {v!r}")
-    if sz.get("seeds", 2) < 2:
-        raise ConfigError(f"size {name}.seeds must be at least 2 (CIs are over seeds)")
-    return sz
+    """The preset's sizes, then $ELEGANT_MJ_STUDY_SIZES[name], then `override`; every value
+    checked against the study's declarations (`Sizes`)."""
+    preset = STUDIES[name].PRESETS["full" if full else "quick"]
+    env = env_layer(SIZES_ENV, list(STUDIES))
+    unknown = sorted(set(env) - set(STUDIES))
+    if unknown:
+        raise ConfigError(f"${SIZES_ENV} names unknown studies {unknown}")
+    return resolve({name: preset}, [{name: env.get(name, {})}, {name: override or {}}])[name]
+
+
+def all_sizes(full: bool) -> dict[str, dict[str, Any]]:
+    """Every study's sizes, checked: `reproduce --extended` calls it before anything runs."""
+    return {name: sizes(name, full) for name in STUDIES}
 
 
 def run_study(name: str, cfg: Config, out: Path, full: bool = False, workers: int | None = None,
