@@ -33,7 +33,8 @@ def run_units(specs: list[dict[str, Any]], workers: int | None = None, resume: b
     workers are forked, so that the caller may start threads without a fork copying them
     half-way through anything), or at once if nothing needs running.
 
-    `fn` runs one unit (default `run_unit`); tests pass a stand-in to simulate crashes.
+    `fn` runs one unit (default `run_unit`; the studies pass `run_study_unit`). Every unit
+    carries its configuration's calibration, computed here once per physics key.
     `timings`, if given, receives the "timing" entry of each unit run now.
     """
     if backend not in ("process", "dask"):
@@ -43,8 +44,7 @@ def run_units(specs: list[dict[str, Any]], workers: int | None = None, resume: b
         check_unit_files(s)
     for s in todo:
         clear_stale(s, resume)
-    if fn is run_unit:  # (the stand-ins of tests have no real configuration)
-        todo = with_calibrations(todo)
+    todo = with_calibrations(todo)
     done: list[dict[str, Any]] = []
     if todo and backend == "dask":
         from elegant_mj.experiments.dask_backend import run_on_dask

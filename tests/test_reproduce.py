@@ -180,8 +180,12 @@ def test_interrupted_run_resumes_to_identical_results(process_run, tmp_path):
 # ---- crashes ------------------------------------------------------------------------------
 
 def _fake_specs(root: Path, n: int) -> list[dict[str, Any]]:
-    return [{"config": {"k": i}, "dir": str(root / f"u{i}"), "name": f"u{i}", "post_trials": 0}
-            for i in range(n)]
+    """Real units (the batch calibrates them), run by the stand-ins below instead of learning."""
+    from elegant_mj.experiments.units import unit_spec
+
+    from elegant_mj.config import Config
+
+    return [unit_spec(Config(), root, f"u{i}", changes={"run.seed": i}) for i in range(n)]
 
 
 def _finish(spec: dict[str, Any]) -> dict[str, Any]:

@@ -55,11 +55,9 @@ def run_study_unit(spec: dict[str, Any]) -> dict[str, Any]:
     """`run_unit`, whose frozen phase (if any) runs on `spec["post_changes"]`: the weights
     after training, learning off, starts (and courses, and noise) from seed + TEST_SEED_OFFSET.
     Writes `post.jsonl` and `unit.json` (which records the post changes)."""
-    from elegant_mj.experiments.units import config_of, run_unit
+    from elegant_mj.experiments.units import config_of, frozen_replay, run_unit
 
-    from elegant_mj.sim.calibration import calibrate, params_for
-    from elegant_mj.sim.trial import d0_for_trial
-    from elegant_mj.sim.world import make_runner
+    from elegant_mj.sim.calibration import calibrate
 
     if "post_changes" not in spec:
         return run_unit(spec)
@@ -67,17 +65,10 @@ def run_study_unit(spec: dict[str, Any]) -> dict[str, Any]:
     out = Path(spec["dir"])
     result = run_unit(dict(spec, post_trials=0))
     cfg = config_with(config_of(spec), post)
-    w = np.load(out / "weights.npy")
-    params = params_for(cfg, calibrate(cfg))
-    params.learn = False
-    seed = cfg.run.seed + TEST_SEED_OFFSET
-    runner = make_runner(cfg, params, weights=w, seed=seed)
-    lines = []
-    for i in range(int(spec["post_trials"])):
-        runner.stepper.trials_started = i
-        res = runner.run(d0_for_trial(cfg, seed, i))
-        lines.append(json.dumps(res.record(i + 1)))
-    write_text_atomic(out / "post.jsonl", "\n".join(lines) + "\n")
+    # The study's own test starts (seed + TEST_SEED_OFFSET, from trial 0): its results.
+    records = frozen_replay(cfg, calibrate(cfg), np.load(out / "weights.npy"),
+                            int(spec["post_trials"]), cfg.run.seed + TEST_SEED_OFFSET)
+    write_text_atomic(out / "post.jsonl", "\n".join(json.dumps(r) for r in records) + "\n")
     result.update(post_trials=spec["post_trials"], post_changes=post)
     timing = result.pop("timing", None)  # differs from run to run: not in unit.json
     write_text_atomic(out / "unit.json", json.dumps(result, indent=2))
