@@ -9,6 +9,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
+from elegant_mj.errors import ConfigError
 from elegant_mj.experiments.units import (
     UnitFn,
     check_unit_files,
@@ -18,8 +19,6 @@ from elegant_mj.experiments.units import (
     run_unit,
     with_calibrations,
 )
-
-from elegant_mj.errors import ConfigError
 
 
 def run_units(specs: list[dict[str, Any]], workers: int | None = None, resume: bool = True,

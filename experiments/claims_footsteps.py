@@ -12,6 +12,7 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+
 from elegant_mj.experiments.verdicts import (
     Claim,
     Th,

@@ -11,6 +11,7 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+
 from elegant_mj.experiments.claim_kinds import instance, instance_words
 from elegant_mj.experiments.verdicts import (
     DEFAULTS,

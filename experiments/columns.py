@@ -16,9 +16,8 @@ from __future__ import annotations
 import copy
 from typing import Any
 
-from elegant_mj.experiments.attribution import HEADING, attribute
-
 from elegant_mj.config import Config
+from elegant_mj.experiments.attribution import HEADING, attribute
 
 DIRS = {"kinematic_paper": "world-kinematic-paper",
         "kinematic_default": "world-kinematic-default"}
@@ -43,7 +42,6 @@ def readings(cfg: Config) -> list[dict[str, Any]]:
     """The literal constants of `cfg` that its world cannot run, each with the reading used
     instead and the evidence measured now (`experiments.literal_evidence`)."""
     from elegant_mj.experiments.literal_evidence import measure
-
     from elegant_mj.sim.literals import describe
 
     applied = {r["name"] for r in describe(cfg)}

@@ -24,9 +24,8 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-from elegant_mj.experiments.units import UnitFn, is_finished, run_unit
-
 from elegant_mj.errors import ConfigError, SimulationError
+from elegant_mj.experiments.units import UnitFn, is_finished, run_unit
 from elegant_mj.files import remove_tree, write_bytes_atomic
 
 RETRIES = 2

@@ -21,11 +21,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from elegant_mj.config import Config, save_toml
 from elegant_mj.experiments.batch import run_units
 from elegant_mj.experiments.lazy import plt
 from elegant_mj.experiments.units import unit_spec
-
-from elegant_mj.config import Config, save_toml
 from elegant_mj.files import save_figure, write_text_atomic
 from elegant_mj.sim.calibration import calibrate
 from elegant_mj.sim.model import OBSTACLE_HEIGHT_U

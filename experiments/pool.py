@@ -14,10 +14,9 @@ from concurrent.futures import Future, ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
+from elegant_mj.errors import SimulationError
 from elegant_mj.experiments.lifeline import die_with_parent
 from elegant_mj.experiments.units import UnitFn, run_unit
-
-from elegant_mj.errors import SimulationError
 
 
 class StoppablePool(ProcessPoolExecutor):

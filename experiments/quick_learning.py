@@ -15,11 +15,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from elegant_mj.config import Config, save_toml
 from elegant_mj.experiments.batch import run_units
 from elegant_mj.experiments.lazy import plt
 from elegant_mj.experiments.units import unit_spec
-
-from elegant_mj.config import Config, save_toml
 from elegant_mj.files import save_figure, write_text_atomic
 from elegant_mj.sim import kernel as K
 from elegant_mj.sim.calibration import calibrate, params_for

@@ -28,6 +28,7 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from elegant_mj.config import Config, save_toml
 from elegant_mj.experiments.analysis_pool import Prefetch, analysis_pool
 from elegant_mj.experiments.reproduce_report import report_blocks
 from elegant_mj.experiments.reproduce_sizes import (
@@ -41,8 +42,6 @@ from elegant_mj.experiments.reproduce_sizes import (
     resolve_sizes,
 )
 from elegant_mj.experiments.seed_replays import finish_extras, submit_replays
-
-from elegant_mj.config import Config, save_toml
 from elegant_mj.files import write_text_atomic
 
 __all__ = ["FULL", "QUICK", "SIZES_ENV", "check_resume", "reproduce", "resolve_sizes"]
@@ -66,7 +65,6 @@ def reproduce(cfg: Config, out: Path, full: bool = False, workers: int | None = 
               resume: bool = False, sizes: dict[str, dict[str, Any]] | None = None,
               progress: bool = True) -> dict[str, Any]:
     from elegant_mj.experiments import columns as C
-
     from elegant_mj.sim.run_files import check_tree, refuse_overwrite
 
     t0 = time.perf_counter()
@@ -116,14 +114,14 @@ def _world(cfg: Config, out: Path, *, sz: dict[str, Any], full: bool, workers: i
     """The three experiments of one world into `out`: every learning run in one batch, then
     the analyses; its results (claims graded) and timing. With `write`, also its
     results.json and report."""
+    from tqdm import tqdm
+
     from elegant_mj.experiments import footstep_variance as E2
     from elegant_mj.experiments import quick_learning as E1
     from elegant_mj.experiments import weights_size as E3
     from elegant_mj.experiments.batch import run_units
     from elegant_mj.experiments.claims_weights import training_length
     from elegant_mj.experiments.units import is_finished
-    from tqdm import tqdm
-
     from elegant_mj.sim.calibration import calibrate
     from elegant_mj.sim.warm_up import prepare_loop
     from elegant_mj.sim.world import world_record

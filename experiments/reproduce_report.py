@@ -6,7 +6,6 @@ from typing import TYPE_CHECKING, Any
 
 from elegant_mj.experiments import report_columns as RC
 from elegant_mj.experiments.reproduce_sizes import DIRS
-
 from elegant_mj.sim.world import ON_WORLD
 
 if TYPE_CHECKING:

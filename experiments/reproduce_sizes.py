@@ -8,11 +8,10 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
-from elegant_mj.experiments.sizes import env_layer, resolve
-
 from elegant_mj.config import Config
 from elegant_mj.config.declare import COUNT, SCALE, param
 from elegant_mj.errors import ResumeError
+from elegant_mj.experiments.sizes import env_layer, resolve
 
 
 @dataclass(frozen=True)

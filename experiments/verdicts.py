@@ -25,10 +25,9 @@ from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
-from elegant_mj.experiments.claim_kinds import ALPHA, capped, holm
 from scipy import stats
 
-VERDICTS = ("yes", "partly", "no")
+from elegant_mj.experiments.claim_kinds import ALPHA, capped, holm
 
 # name: (default, range tried, what it is). Every number a verdict compares with is here.
 THRESHOLDS: dict[str, tuple[float, tuple[float, ...], str]] = {

@@ -17,12 +17,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from elegant_mj.config import Config, save_toml
 from elegant_mj.experiments.batch import run_units
 from elegant_mj.experiments.lazy import plt
 from elegant_mj.experiments.units import frozen_name, unit_spec
 from elegant_mj.experiments.zones import BROAD_RUN, CENTRES, HALF_WINDOW, ZERO_W, zero_zones
-
-from elegant_mj.config import Config, save_toml
 from elegant_mj.files import save_figure, write_text_atomic
 from elegant_mj.sim.calibration import calibrate
 

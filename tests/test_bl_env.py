@@ -11,10 +11,10 @@ import warnings
 import gymnasium as gym
 import numpy as np
 import pytest
-from elegant_mj.controllers import dbl_bound
 
 import elegant_mj
 from elegant_mj.config import Config
+from elegant_mj.controllers import dbl_bound
 from elegant_mj.env.bl_env import SteppingBLEnv
 from elegant_mj.env.bl_policy import BLNPolicy
 from elegant_mj.errors import ConfigError

@@ -6,6 +6,7 @@ from __future__ import annotations
 from typing import Any
 
 import pytest
+
 from elegant_mj.experiments import report as R
 from elegant_mj.experiments import report_columns as RC
 from elegant_mj.experiments.attribution import attribute, first_no
@@ -119,6 +120,7 @@ def test_a_verdict_without_an_interval_has_no_p_value():
     import warnings
 
     import numpy as np
+
     from elegant_mj.experiments.verdicts import ci_p, mean
 
     # A seed whose value is undefined makes the resamples that draw it undefined: scipy gives

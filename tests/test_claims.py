@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+
 from elegant_mj.experiments import report as R
 from elegant_mj.experiments.verdicts import THRESHOLDS, ci, mean, spearman
 

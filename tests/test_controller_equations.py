@@ -10,15 +10,15 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
+from elegant_mj.config import Config, ControllerConfig, physics_key
+from elegant_mj.config.validate import DECLARED
 from elegant_mj.controllers import REFLEX_PE, REFLEX_PP, ElegantStepper, StepperParams
 from elegant_mj.controllers import layout as L
 from elegant_mj.controllers.bln import bl_update, bln_drive, stm_update, trace_update
 from elegant_mj.controllers.cpg import advance_phase, burst_shape, phase_pulse
 from elegant_mj.controllers.encoder import encode_cell, range_to_strides
 from elegant_mj.controllers.learning import learn
-
-from elegant_mj.config import Config, ControllerConfig, physics_key
-from elegant_mj.config.validate import DECLARED
 from elegant_mj.sim.params import NOT_FROM_CONTROLLER, stepper_params
 
 

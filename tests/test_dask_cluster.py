@@ -15,6 +15,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+
 from elegant_mj.experiments.reproduce import SIZES_ENV
 
 distributed = pytest.importorskip("distributed")

@@ -12,13 +12,13 @@ import re
 from pathlib import Path
 
 import pytest
-from elegant_mj.experiments import reproduce_sizes
-from elegant_mj.experiments.studies import course, gating, noise
 
 from elegant_mj.config import Config, physics_key, save_toml, validate
 from elegant_mj.config.declare import SCALE, Param, Range, declaration
 from elegant_mj.config.validate import DECLARED
 from elegant_mj.errors import ConfigError
+from elegant_mj.experiments import reproduce_sizes
+from elegant_mj.experiments.studies import course, gating, noise
 
 ROOT = Path(__file__).resolve().parents[1]
 LIBRARY = ("elegant_mj", "experiments", "controllers", "models")

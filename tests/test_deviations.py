@@ -8,11 +8,11 @@ import dataclasses
 import mujoco
 import numpy as np
 import pytest
+
+from elegant_mj.config import Config, paper_preset
 from elegant_mj.controllers import REFLEX_PP, ElegantStepper
 from elegant_mj.controllers import layout as L
 from elegant_mj.controllers.learning import learn as eq7
-
-from elegant_mj.config import Config, paper_preset
 from elegant_mj.sim import kernel as K
 from elegant_mj.sim import sensing as S
 from elegant_mj.sim.calibration import calibrate, params_for

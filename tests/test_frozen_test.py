@@ -6,6 +6,8 @@ from __future__ import annotations
 import json
 
 import numpy as np
+
+from elegant_mj.config import Config
 from elegant_mj.experiments.units import (
     FROZEN_SEED_OFFSET,
     frozen_lengths,
@@ -15,8 +17,6 @@ from elegant_mj.experiments.units import (
     run_unit,
     unit_spec,
 )
-
-from elegant_mj.config import Config
 from elegant_mj.sim.calibration import calibrate
 from elegant_mj.sim.trial import d0_for_trial
 

@@ -8,10 +8,10 @@ import math
 
 import numpy as np
 import pytest
-from elegant_mj.controllers import REFLEX_NONE, REFLEX_PE, REFLEX_PP, ElegantStepper
-from elegant_mj.controllers import layout as L
 
 from elegant_mj.config import Config, paper_preset
+from elegant_mj.controllers import REFLEX_NONE, REFLEX_PE, REFLEX_PP, ElegantStepper
+from elegant_mj.controllers import layout as L
 from elegant_mj.errors import ConfigError, ResumeError
 from elegant_mj.sim import kernel as K
 from elegant_mj.sim import kinematic as KW

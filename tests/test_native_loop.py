@@ -8,9 +8,9 @@ import sys
 
 import mujoco
 import numpy as np
+
 from elegant_mj.controllers._jit import cache_dir, hash_sources, sources_hash
 from elegant_mj.controllers.stepper import controller_step
-
 from elegant_mj.sim import sensing as S
 from elegant_mj.sim.trial import TrialRunner
 

@@ -15,13 +15,13 @@ from typing import Any
 
 import numpy as np
 import pytest
+
+from elegant_mj.errors import ConfigError, SimulationError
 from elegant_mj.experiments import report as R
 from elegant_mj.experiments.batch import run_units
 from elegant_mj.experiments.footstep_variance import bin_sds
 from elegant_mj.experiments.reproduce import SIZES_ENV, resolve_sizes
 from elegant_mj.experiments.units import is_finished
-
-from elegant_mj.errors import ConfigError, SimulationError
 
 TINY = {"quick_learning": {"seeds": 2, "trials": 5},
         "footstep_variance": {"seeds": 2, "trials": 5, "post_trials": 4, "heights": [0.6, 1.2],
@@ -131,9 +131,8 @@ def test_reproduce_grades_every_claim_in_three_worlds(process_run):
 
 def test_dask_reproduce_matches_process(process_run, tmp_path):
     pytest.importorskip("distributed")
-    from elegant_mj.experiments.reproduce import reproduce
-
     from elegant_mj.config import Config
+    from elegant_mj.experiments.reproduce import reproduce
 
     out = tmp_path / "dask"
     reproduce(Config(), out, workers=2, backend="dask", sizes=TINY, progress=False)
@@ -142,9 +141,8 @@ def test_dask_reproduce_matches_process(process_run, tmp_path):
 
 
 def test_interrupted_run_resumes_to_identical_results(process_run, tmp_path):
-    from elegant_mj.experiments.reproduce import reproduce
-
     from elegant_mj.config import Config, load_toml
+    from elegant_mj.experiments.reproduce import reproduce
     from elegant_mj.sim.runner import learn
 
     out = tmp_path / "resumed"
@@ -181,9 +179,8 @@ def test_interrupted_run_resumes_to_identical_results(process_run, tmp_path):
 
 def _fake_specs(root: Path, n: int) -> list[dict[str, Any]]:
     """Real units (the batch calibrates them), run by the stand-ins below instead of learning."""
-    from elegant_mj.experiments.units import unit_spec
-
     from elegant_mj.config import Config
+    from elegant_mj.experiments.units import unit_spec
 
     return [unit_spec(Config(), root, f"u{i}", changes={"run.seed": i}) for i in range(n)]
 
@@ -233,6 +230,7 @@ def test_process_worker_death_is_a_clear_error_then_resume_continues(tmp_path):
 def test_dask_retries_dead_workers_and_failed_tasks(tmp_path):
     pytest.importorskip("distributed")
     import cloudpickle
+
     from elegant_mj.experiments.dask_backend import run_on_dask
 
     # The test module is not importable on the workers: ship its functions by value.
@@ -323,9 +321,8 @@ def test_report_table_changes_with_the_data(process_run):
 def test_snapshots_equal_shorter_runs(tmp_path):
     """A run's weights after trial 3 (kept as a snapshot of a 5-trial run) are those of a
     3-trial run, bit for bit; a lost snapshot makes the unit run again whole."""
-    from elegant_mj.experiments.units import run_unit, unit_spec
-
     from elegant_mj.config import Config
+    from elegant_mj.experiments.units import run_unit, unit_spec
     from elegant_mj.sim.runner import learn
 
     cfg = Config()

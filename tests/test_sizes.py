@@ -7,11 +7,11 @@ from __future__ import annotations
 import json
 
 import pytest
-from elegant_mj.experiments.reproduce_sizes import FULL, QUICK, SIZES_ENV, resolve_sizes
-from elegant_mj.experiments.studies.run import STUDIES, all_sizes, sizes
 
 from elegant_mj.cli import main
 from elegant_mj.errors import ConfigError
+from elegant_mj.experiments.reproduce_sizes import FULL, QUICK, SIZES_ENV, resolve_sizes
+from elegant_mj.experiments.studies.run import STUDIES, all_sizes, sizes
 
 STUDY_ENV = "ELEGANT_MJ_STUDY_SIZES"
 

@@ -9,12 +9,12 @@ import sys
 
 import numpy as np
 import pytest
-from elegant_mj.experiments.studies import common as U
-from elegant_mj.experiments.studies import gating
-from elegant_mj.experiments.studies.run import insert_section, run_study, sizes
 
 from elegant_mj.config import Config, ConfigError
 from elegant_mj.errors import ResumeError
+from elegant_mj.experiments.studies import common as U
+from elegant_mj.experiments.studies import gating
+from elegant_mj.experiments.studies.run import insert_section, run_study, sizes
 
 
 def test_trials_to_criterion_and_measures():

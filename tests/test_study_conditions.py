@@ -7,12 +7,12 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 import pytest
+
+from elegant_mj.config import ConfigError, resolve
 from elegant_mj.controllers import REFLEX_PP, ElegantStepper
 from elegant_mj.controllers import layout as L
 from elegant_mj.controllers.encoder import range_to_strides
 from elegant_mj.controllers.stepper import trial_noise
-
-from elegant_mj.config import ConfigError, resolve
 
 IN_SIGHT = 0.1025  # m: 2.05 S at stride 0.05 m, cell 20
 

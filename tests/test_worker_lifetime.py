@@ -12,6 +12,7 @@ import time
 from pathlib import Path
 
 import pytest
+
 from elegant_mj.experiments.reproduce import SIZES_ENV
 
 # Long runs, so that the batch is surely still running when it is killed.

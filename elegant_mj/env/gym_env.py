@@ -173,10 +173,6 @@ class SteppingEnv(gym.Env[np.ndarray, np.ndarray]):
         """The Lift an action maps to."""
         return 0.5 * (min(1.0, max(-1.0, float(action))) + 1.0) * self.lift_max
 
-    def action_of(self, lift: float) -> float:
-        """The action that maps to `lift` (inverse of `lift_of`, clipped to [-1, 1])."""
-        return min(1.0, max(-1.0, 2.0 * float(lift) / self.lift_max - 1.0))
-
     def _observation(self) -> np.ndarray:
         observe(self.physics.sd, self.physics.act, self.physics.idx, self.episode.ts, self._obs)
         return self._obs[:, 0].astype(np.float32)

@@ -79,10 +79,6 @@ class ElegantPhysics(LegPhysics):
         stance (`sensing.belt_command`)."""
         self.ctrl[self.belt_id] = S.belt_command(down, self.tp)
 
-    def obstacle_force(self) -> float:
-        """Total normal force of foot and shank on the obstacles, N."""
-        return self.obstacle_contact()[1]
-
     def observation_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """(low, high) of each observation, in OBSERVATION_KEYS order, from the model.
 

@@ -62,7 +62,6 @@ GAP_S = 1.0
 """Simulated seconds of silence between two trials on the log's timeline (at least)."""
 CHUNK_SIZE = 1024 * 1024
 """Target uncompressed chunk size; a trial's end flushes its chunk anyway."""
-TOPICS = ("/scene", "/tf", "/leg/state", "/controller", "/reflex", "/weights", "/trial")
 
 
 def log_every_for(cfg: Config) -> int:

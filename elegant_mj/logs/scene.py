@@ -214,9 +214,6 @@ class LegGeometry:
         """From a `LegPhysics` (or any dm_control Physics of this scene)."""
         return cls.from_model(physics.model.ptr, physics.cfg.model.unit_length)
 
-    def entity(self, name: str) -> Entity:
-        return next(e for e in self.entities if e.id == name)
-
 
 # ---- what the scene shows, frame by frame -------------------------------------------------------
 def foot_x(geom: LegGeometry, frames: np.ndarray) -> np.ndarray:

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from elegant_mj.config import Config, set_value, to_dict
+from elegant_mj.config import Config, set_value
 from elegant_mj.config.declare import COUNT, Range
 from elegant_mj.errors import ConfigError
 from elegant_mj.files import write_text_atomic
@@ -56,7 +56,6 @@ def run_study_unit(spec: dict[str, Any]) -> dict[str, Any]:
     after training, learning off, starts (and courses, and noise) from seed + TEST_SEED_OFFSET.
     Writes `post.jsonl` and `unit.json` (which records the post changes)."""
     from elegant_mj.experiments.units import config_of, frozen_replay, run_unit
-
     from elegant_mj.sim.calibration import calibrate
 
     if "post_changes" not in spec:
@@ -200,6 +199,3 @@ def save_config(cfg: Config, out: Path) -> None:
 def write_results(out: Path, results: dict[str, Any]) -> None:
     write_text_atomic(out / "results.json", json.dumps(results, indent=2) + "\n")
 
-
-def config_dict(cfg: Config) -> dict[str, Any]:
-    return to_dict(cfg)

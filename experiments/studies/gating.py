@@ -19,11 +19,11 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
-from elegant_mj.experiments import report as R
-from elegant_mj.experiments.studies import common as U
 
 from elegant_mj.config import Config
 from elegant_mj.config.declare import COUNT, SCALE, param
+from elegant_mj.experiments import report as R
+from elegant_mj.experiments.studies import common as U
 from elegant_mj.files import save_figure
 
 CONDITIONS: dict[str, dict[str, Any]] = {

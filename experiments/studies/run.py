@@ -14,13 +14,12 @@ import time
 from pathlib import Path
 from typing import Any
 
+from elegant_mj.config import Config
+from elegant_mj.errors import ConfigError
 from elegant_mj.experiments import report as R
 from elegant_mj.experiments.sizes import env_layer, resolve
 from elegant_mj.experiments.studies import common as U
 from elegant_mj.experiments.studies import course, gating, noise
-
-from elegant_mj.config import Config
-from elegant_mj.errors import ConfigError
 from elegant_mj.files import write_text_atomic
 
 STUDIES = {"gating": gating, "course": course, "noise": noise}
