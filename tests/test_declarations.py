@@ -122,14 +122,25 @@ def test_the_calibration_key_follows_the_calibration_flags(key):
     `calibration=True` (the key of every other setting stays: users' caches stay valid)."""
     _f, p = DECLARED[key]
     section, name = key.split(".")
-    cfg = Config()
+    base = Config()
+    if section == "world":  # the world's fields count in the kinematic world only
+        base.world.kind = "kinematic"
+    cfg = copy.deepcopy(base)
     obj = getattr(cfg, section)
     old = getattr(obj, name)
     new = old + 1 if isinstance(old, int) else old * 0.9 + 0.001
     if p.range is not None and new not in p.range:
         new = old - 1 if isinstance(old, int) else old * 0.9
     setattr(obj, name, new)
-    assert (physics_key(cfg) != physics_key(Config())) == p.calibration, key
+    assert (physics_key(cfg) != physics_key(base)) == p.calibration, key
+
+
+def test_the_physical_worlds_keys_ignore_the_world_section():
+    cfg = Config()
+    cfg.world.timestep = 0.005
+    assert physics_key(cfg) == physics_key(Config())
+    cfg.world.kind = "kinematic"
+    assert physics_key(cfg) != physics_key(Config())
 
 
 def test_config_round_trips_through_toml_unchanged(tmp_path):

@@ -8,6 +8,7 @@ from typing import Any, NoReturn
 
 from elegant_mj import __version__
 from elegant_mj.config.declare import SCALE
+from elegant_mj.config.validate import DECLARED
 
 SCALE_HELP = f"obstacle scale, {SCALE.dash()} (trial.scale)"
 
@@ -31,7 +32,7 @@ def _config_args(p: argparse.ArgumentParser) -> None:
 
 
 def _world_arg(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--world", choices=["physical", "kinematic"],
+    p.add_argument("--world", choices=DECLARED["world.kind"][1].choices,
                    help="physical: the MuJoCo leg (default); kinematic: the paper's own world, "
                         "whose foot passes through the obstacle (world.kind)")
 
