@@ -15,7 +15,6 @@ import numpy as np
 
 from elegant_mj.config import Config
 
-WORLDS = ("physical", "kinematic")
 ON_WORLD = {"physical": "on a physical MuJoCo leg",
             "kinematic": "in the paper's own kinematic world, whose foot passes through the "
                          "obstacle (docs/KINEMATIC.md)"}

@@ -1,0 +1,45 @@
+"""Names vulture reports as unused that are used dynamically (tests/test_code_health.py).
+Each group says who uses them; nothing else belongs here."""
+# ruff: noqa: B018, F821
+# isort: skip_file
+
+# Dataclass fields read by name: StepperParams.vector() packs fields by their names
+# (controllers.layout.PARAM_INDEX), configs and sizes go through dataclasses.asdict, and
+# Calibration/RunSummary through to_dict().
+pp_hold
+lift_reflex_range
+trace_synapse
+range_bias
+eligibility_none
+reflex_height_u
+stride_sd_m
+stride_length_m
+course_trials
+single_trials
+test_trials
+
+# Callbacks a framework calls: dm_control's base.Task, argparse, stable-baselines3's
+# BaseCallback, importlib's MetaPathFinder protocol, numba's @intrinsic signature.
+_.initialize_episode
+_.before_step
+_.after_step
+_.get_observation
+_.get_reward
+_.get_termination
+_._print_message
+_._on_step
+target
+typingctx
+signature
+
+# Attributes set on MuJoCo's MjSpec objects and on foxglove protobuf messages: the C++ and
+# protobuf objects read them.
+_.forcerange
+_.ctrlrange
+_.disableflags
+_.objtype
+_.objname
+_.reftype
+_.refname
+_.bottom_scale
+_.top_scale
