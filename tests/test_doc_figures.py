@@ -5,11 +5,12 @@ A document marks a figure with an HTML comment right after it, invisible when re
 
     median 76.5<!--= reproduction/results.json:quick_learning.median_last_error_trial -->
 
-The path is relative to docs/; the expression walks the JSON: `a.b.0.c` (keys and list
-indices), `list[key=value,key~text|text]` keeps the items whose key equals the value (or, with
-`~`, contains one of the texts), `list[=0]` keeps the items equal to 0, and a trailing `#`
-counts what is left. The quoted figure must equal the value at the figure's own precision
-(76.5 matches 76.49; 0.288 matches 0.28796). Add a row to any document by adding a marker.
+The path is relative to docs/; the expression walks the JSON: `a.b.0.c` (keys, also keys
+with dots such as "0.8", and list indices); `list[key=value,key~text|text]` keeps the
+items whose key equals the value (with `~`: contains one of the texts); `list[=0]` keeps
+the items equal to 0; a trailing `#` counts what is left. The quoted figure must equal the
+value at its own precision (76.5 matches 76.49; 0.288 matches 0.28796). Add a row to any
+document by adding a marker.
 
 Between `<!-- results -->` and `<!-- /results -->` in README.md, every number must carry a
 marker, except quotes of the paper ("about 40-100") and section and figure references.
@@ -57,7 +58,13 @@ def evaluate(data: Any, expr: str) -> Any:
     """The value `expr` names in `data` (the grammar in the module docstring)."""
     count = expr.endswith("#")
     expr = expr.removesuffix("#")
-    for part in re.split(r"\.(?![^\[]*\])", expr):  # dots inside [...] are the filter's
+    parts = re.split(r"\.(?![^\[]*\])", expr)  # dots inside [...] are the filter's
+    i = 0
+    while i < len(parts):
+        part, i = parts[i], i + 1
+        # A key may hold dots itself ("0.8"): join segments until one is a key.
+        while isinstance(data, dict) and part.split("[")[0] not in data and i < len(parts):
+            part, i = f"{part}.{parts[i]}", i + 1
         m = re.fullmatch(r"([^\[]*)(?:\[(.*)\])?", part)
         assert m, part
         key, cond = m.groups()
@@ -115,5 +122,6 @@ def test_the_evaluator_and_the_comparison_can_fail():
     assert evaluate(data, "claims[verdict=yes]#") == 1
     assert evaluate(data, "claims[section~4.1|4.2,fragile=false]#") == 1
     assert evaluate(data, "x.v[=0]#") == 2 and evaluate(data, "x.v.1") == 3
+    assert evaluate({"s": {"0.8": {"a": 5}}}, "s.0.8.a") == 5
     assert matches("76.5", 76.49) and not matches("76.5", 76.6)
     assert matches("0.288", 0.28796) and not matches("8", 7)
