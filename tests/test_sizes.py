@@ -96,7 +96,8 @@ def test_extended_checks_the_study_sizes_before_the_reproduction(tmp_path, monke
 
 
 @pytest.mark.parametrize("argv", [["reproduce", "--out", ""], ["study", "gating", "--out", " "],
-                                  ["experiment", "quick-learning", "--out", ""]])
+                                  ["experiment", "quick-learning", "--out", ""],
+                                  ["compare", "--learners", "bln", "--out", ""]])
 def test_an_empty_path_is_refused(argv, tmp_path, monkeypatch, capsys, nothing_runs):
     monkeypatch.chdir(tmp_path)
     assert main(argv) == 2
