@@ -328,12 +328,13 @@ def test_zero_zones_count_runs_in_windows():
 
 
 def test_readme_quotes_the_committed_report():
-    """The README's claims summary is the committed full run's, line for line."""
+    """The claims summary in docs/RESULTS.md (the README's details) is the committed full
+    run's, line for line; the README's own tally is checked by tests/test_doc_figures.py."""
     from pathlib import Path
 
     root = Path(__file__).resolve().parents[1]
     report = (root / "docs" / "reproduction" / "REPORT.md").read_text(encoding="utf-8")
-    readme = (root / "README.md").read_text(encoding="utf-8")
+    readme = (root / "docs" / "RESULTS.md").read_text(encoding="utf-8")
     assert "Preset: **full**" in report
     summary = report.split("## Summary\n")[1].split("\n## ")[0]
     rows = [ln for ln in summary.splitlines() if ln.startswith("|")]
