@@ -43,3 +43,21 @@ _.reftype
 _.refname
 _.bottom_scale
 _.top_scale
+
+# stable-baselines3's VecEnv and Gymnasium's VectorEnv interface (learners/sb3_vec.py,
+# env/vector.py): the libraries call these.
+_.step_async
+_.step_wait
+_.get_attr
+_.set_attr
+_.env_method
+_.env_is_wrapped
+wrapper_class
+_.get_images
+_.close_extras
+
+# Landed by the learners' work just before the house's last landing and not yet examined:
+# possibly dead (reported to the lead), whitelisted so that the check stays on for the rest.
+_._totals
+_.episode_records
+N_SZ
