@@ -29,28 +29,20 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
-from foxglove_schemas_protobuf.Log_pb2 import Log
-from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
 from mcap.writer import LIBRARY_IDENTIFIER, CompressionType
-from mcap_protobuf.schema import build_file_descriptor_set
 
 from elegant_mj import __version__
 from elegant_mj.config import Config
 from elegant_mj.files import open_binary_stream, remove, signals_held
 from elegant_mj.logs import metadata as meta
 from elegant_mj.logs import resume as R
+from elegant_mj.logs.channels import channel_specs
 from elegant_mj.logs.encode import FRAME_TOPICS, FrameEncoder
 from elegant_mj.logs.messages import (
-    CONTROLLER_FIELDS,
-    LEG_STATE_FIELDS,
-    TRIAL_SCHEMA,
-    flat_schema,
     reflex_log,
     reflexes_from_frames,
     to_json,
     weights_message,
-    weights_schema,
 )
 from elegant_mj.logs.read import LogFileError
 from elegant_mj.logs.scene import LegGeometry, SceneStates, changes, scene_keys
@@ -62,6 +54,7 @@ GAP_S = 1.0
 """Simulated seconds of silence between two trials on the log's timeline (at least)."""
 CHUNK_SIZE = 1024 * 1024
 """Target uncompressed chunk size; a trial's end flushes its chunk anyway."""
+TOPICS = ("/scene", "/tf", "/leg/state", "/controller", "/reflex", "/weights", "/trial")
 
 
 def log_every_for(cfg: Config) -> int:
@@ -71,35 +64,6 @@ def log_every_for(cfg: Config) -> int:
 
 def _ns(seconds: float) -> int:
     return round(seconds * 1e9)
-
-
-Spec = tuple[str, str, str, bytes, str, dict[str, str]]
-"""A channel: topic, schema name, schema encoding, schema data, message encoding, metadata."""
-
-
-def _proto(topic: str, name: str, data: bytes, metadata: dict[str, str] | None = None) -> Spec:
-    return topic, name, "protobuf", data, "protobuf", metadata or {}
-
-
-def _json(topic: str, schema: dict[str, Any]) -> Spec:
-    return topic, schema["title"], "jsonschema", json.dumps(schema).encode(), "json", {}
-
-
-def channel_specs(n_cells: int) -> list[Spec]:
-    """Every channel of the log, in `TOPICS` order."""
-    fds = {cls: build_file_descriptor_set(cls).SerializeToString()
-           for cls in (SceneUpdate, FrameTransforms, Log)}
-    return [
-        _proto("/scene", "foxglove.SceneUpdate", fds[SceneUpdate]),
-        _proto("/tf", "foxglove.FrameTransforms", fds[FrameTransforms]),
-        _proto("/leg/state", "elegant_mj.LegState", flat_schema(),
-               {name: unit for name, _, unit in LEG_STATE_FIELDS}),
-        _proto("/controller", "elegant_mj.ControllerState", flat_schema(),
-               {name: unit for name, _, unit in CONTROLLER_FIELDS}),
-        _proto("/reflex", "foxglove.Log", fds[Log]),
-        _json("/weights", weights_schema(n_cells)),
-        _json("/trial", TRIAL_SCHEMA),
-    ]
 
 
 class McapRunLogger:
