@@ -29,10 +29,18 @@ ALPHA = 0.05
 """Family-wise error rate of the verdicts that rest on confidence intervals."""
 
 
+def record_seeds(th: Any, ok: int, n: int) -> None:
+    """Keep [seeds that show it, seeds graded] on the thresholds object of the claim being
+    graded, once: its first per-seed grading is its main criterion (verdicts.Th.seeds)."""
+    if getattr(th, "seeds", False) is None and n:
+        th.seeds = [int(ok), int(n)]
+
+
 def instance(ok: int, can: int, th: Any) -> str:
     """yes: the phenomenon in at least a share `instance` of the seeds that can show it (the
     figure's run is representative of them); partly: in at least half that share; no:
     fewer; n/a when no seed can show it."""
+    record_seeds(th, ok, can)
     if can == 0:
         return "n/a"
     share = ok / can

@@ -81,13 +81,15 @@ def plan(cfg: Config, out: Path, seeds: int, heights: list[float] | tuple[float,
         for s in range(seeds):
             row.append(unit_spec(cfg, out, f"{_height_name(h)}-seed-{s:03d}",
                                  post_trials=post_trials,
-                                 changes={"trial.scale": scale_for(h), "run.seed": s}))
+                                 changes={"trial.scale": scale_for(h),
+                                          "run.seed": cfg.run.seed + s}))
         trained.append(row)
         brow = []
         for s in range(baseline_seeds):
             # Learning rate 0: the weights stay 0, the unadapted gait.
             brow.append(unit_spec(cfg, out, f"baseline-{_height_name(h)}-seed-{s:03d}",
-                                  changes={"trial.scale": scale_for(h), "run.seed": s,
+                                  changes={"trial.scale": scale_for(h),
+                                           "run.seed": cfg.run.seed + s,
                                            "run.trials": baseline_trials,
                                            "controller.learning_rate": 0.0}))
         baseline.append(brow)
@@ -132,7 +134,8 @@ def _nan(a: Any) -> np.ndarray:
     return np.array(a, dtype=float)  # None -> nan
 
 
-def analyse(cfg: Config, out: Path, p: dict[str, Any]) -> dict[str, Any]:
+def analyse(cfg: Config, out: Path, p: dict[str, Any], figures: bool = True) -> dict[str, Any]:
+    """The summary (and with `figures`, Fig. 6) of a planned experiment's finished runs."""
     heights = p["heights"]
     nb = len(BINS)
     seeds = len(p["trained"][0])
@@ -202,10 +205,12 @@ def analyse(cfg: Config, out: Path, p: dict[str, Any]) -> dict[str, Any]:
             "sd_mean": None if not np.isfinite(b_all) else round(b_all, 6),
             "uniform_sd": round(float(UNIFORM_SD), 6),
         },
-        "figures": ["fig6_footstep_sd_surface.png", "fig6_footstep_sd_lines.png"],
+        "figures": ["fig6_footstep_sd_surface.png", "fig6_footstep_sd_lines.png"]
+        if figures else [],
     }
-    fig6_surface(summary, out / summary["figures"][0])
-    fig6_lines(summary, out / summary["figures"][1])
+    if figures:
+        fig6_surface(summary, out / summary["figures"][0])
+        fig6_lines(summary, out / summary["figures"][1])
     write_text_atomic(out / "summary.json", json.dumps(summary, indent=2) + "\n")
     return summary
 

@@ -29,10 +29,9 @@ from elegant_mj.sim.world import make_runner, step_s
 
 
 def seed_specs(cfg: Config, out: Path, seeds: int, prefix: str = "seed") -> list[dict[str, Any]]:
-    specs = []
-    for s in range(seeds):
-        specs.append(unit_spec(cfg, out, f"{prefix}-{s:03d}", changes={"run.seed": s}))
-    return specs
+    """Seeds run.seed, run.seed + 1, ... (directories `seed-000`, ... by position)."""
+    return [unit_spec(cfg, out, f"{prefix}-{s:03d}", changes={"run.seed": cfg.run.seed + s})
+            for s in range(seeds)]
 
 
 AFTER_CYCLES = 3
@@ -66,11 +65,17 @@ def _obstacle_patch(ax: Any, scale: float, stride_u: float) -> None:
                                label=f"obstacle (scale {scale})"))
 
 
-def fig3(cfg: Config, w: np.ndarray, d0: float, path: Path) -> dict[str, Any]:
+def fig3(cfg: Config, w: np.ndarray, d0: float, path: Path | None) -> dict[str, Any]:
+    """Fig. 3's replays before and after learning, drawn into `path` (None: not drawn)."""
     u = cfg.model.unit_length
     stride_u = calibrate(cfg).stride_m / u
     before = replay(cfg, np.zeros_like(w), d0)
     after = replay(cfg, w, d0)
+    out = {"d0": d0, "before_reflexes": len(before.reflexes),
+           "after_reflexes": len(after.reflexes), "before_outcome": before.outcome,
+           "after_outcome": after.outcome}
+    if path is None:
+        return out
     fig, ax = plt.subplots(figsize=(8, 3.5))
     for res, style, label in ((before, "-", "before learning"), (after, "-", "after learning")):
         f = res.frames
@@ -87,14 +92,13 @@ def fig3(cfg: Config, w: np.ndarray, d0: float, path: Path) -> dict[str, Any]:
     fig.tight_layout()
     save_figure(fig, path, dpi=120)
     plt.close(fig)
-    return {"d0": d0, "before_reflexes": len(before.reflexes),
-            "after_reflexes": len(after.reflexes), "before_outcome": before.outcome,
-            "after_outcome": after.outcome}
+    return out
 
 
-def fig4(cfg: Config, w: np.ndarray, d0s: list[float], path: Path) -> dict[str, Any]:
+def fig4(cfg: Config, w: np.ndarray, d0s: list[float], path: Path | None) -> dict[str, Any]:
+    """Fig. 4's replays from `d0s`, drawn into `path` (None: not drawn)."""
     nominal = cfg.controller.tonic_bl
-    fig, ax = plt.subplots(figsize=(8, 3.5))
+    fig, ax = plt.subplots(figsize=(8, 3.5)) if path is not None else (None, None)
     peak, after = [], []
     for d0 in d0s:
         res = replay(cfg, w, d0, after_cycles=AFTER_CYCLES)
@@ -104,8 +108,13 @@ def fig4(cfg: Config, w: np.ndarray, d0s: list[float], path: Path) -> dict[str, 
         p, a = relaxation(cfg, res)
         peak.append(p)
         after.append(a)
+        if ax is None:
+            continue
         ax.plot(f[:, K.F_DIST], rel, lw=1.2, label=f"d0 = {d0:.2f} S ({res.outcome}, "
                                                      f"{len(res.reflexes)} reflexes)")
+    result = {"peak_relative_modulation": peak, "modulation_after": after}
+    if ax is None:
+        return result
     ax.axvline(0.0, color="0.5", lw=0.8)
     ax.text(0.0, ax.get_ylim()[1] * 0.95, f" obstacle; {AFTER_CYCLES} cycles walked past it",
             fontsize=7, va="top")
@@ -117,7 +126,7 @@ def fig4(cfg: Config, w: np.ndarray, d0s: list[float], path: Path) -> dict[str, 
     fig.tight_layout()
     save_figure(fig, path, dpi=120)
     plt.close(fig)
-    return {"peak_relative_modulation": peak, "modulation_after": after}
+    return result
 
 
 def error_matrix(run_dirs: list[Path], trials: int) -> np.ndarray:
@@ -165,7 +174,7 @@ def fig5(err: np.ndarray, path: Path, title: str = "Fig. 5") -> None:
 
 def run(cfg: Config, out: Path, seeds: int = 10, workers: int | None = None,
         resume: bool = False, backend: str = "process", address: str | None = None,
-        progress: bool = True) -> dict[str, Any]:
+        progress: bool = True, figures: bool = True) -> dict[str, Any]:
     out.mkdir(parents=True, exist_ok=True)
     save_toml(cfg, out / "config.toml")
     calibrate(cfg)  # once, before the workers, so that they share the cached calibration
@@ -178,14 +187,16 @@ def run(cfg: Config, out: Path, seeds: int = 10, workers: int | None = None,
     timeouts = [int(r["summary"]["outcomes"].get("timeout", 0)) for r in results]
     failed = [int(r["summary"]["outcomes"].get("failed", 0)) for r in results]
     err = error_matrix(dirs, cfg.run.trials)
-    fig5(err, out / "fig5_errors.png")
+    names = ["fig3_trajectories.png", "fig4_burst_modulation.png", "fig5_errors.png"]
+    if figures:
+        fig5(err, out / names[2])
     w0 = np.load(dirs[0] / "weights.npy")
     first = json.loads((dirs[0] / "trials.jsonl").read_text().splitlines()[0])
-    f3 = fig3(cfg, w0, float(first["d0"]), out / "fig3_trajectories.png")
+    f3 = fig3(cfg, w0, float(first["d0"]), out / names[0] if figures else None)
     lo, hi = cfg.trial.d0_min, cfg.trial.d0_max
     # Starts a quarter stride apart: d0 and d0 + 1 S would approach identically.
     starts = [lo + (hi - lo) * k for k in (0.1, 0.35, 0.6, 0.85)]
-    f4 = fig4(cfg, w0, starts, out / "fig4_burst_modulation.png")
+    f4 = fig4(cfg, w0, starts, out / names[1] if figures else None)
     tail = min(50, cfg.run.trials)
     summary = {
         "experiment": "quick-learning",
@@ -204,7 +215,7 @@ def run(cfg: Config, out: Path, seeds: int = 10, workers: int | None = None,
         "stride_length_m": calibrate(cfg).stride_m,
         "fig3": f3,
         "fig4": f4,
-        "figures": ["fig3_trajectories.png", "fig4_burst_modulation.png", "fig5_errors.png"],
+        "figures": names if figures else [],
     }
     write_text_atomic(out / "summary.json", json.dumps(summary, indent=2) + "\n")
     return summary

@@ -25,6 +25,7 @@ from __future__ import annotations
 import copy
 import json
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -44,7 +45,8 @@ from elegant_mj.experiments.reproduce_sizes import (
 from elegant_mj.experiments.seed_replays import finish_extras, submit_replays
 from elegant_mj.files import write_text_atomic
 
-__all__ = ["FULL", "QUICK", "SIZES_ENV", "check_resume", "reproduce", "resolve_sizes"]
+__all__ = ["FULL", "QUICK", "SIZES_ENV", "WorldPlan", "by_cost", "check_resume", "grade_world",
+           "plan_world", "reproduce", "resolve_sizes"]
 
 if TYPE_CHECKING:
     from elegant_mj.experiments import report as R
@@ -114,19 +116,66 @@ def _world(cfg: Config, out: Path, *, sz: dict[str, Any], full: bool, workers: i
     """The three experiments of one world into `out`: every learning run in one batch, then
     the analyses; its results (claims graded) and timing. With `write`, also its
     results.json and report."""
-    from tqdm import tqdm
+    from elegant_mj.experiments.batch import run_units
+    from elegant_mj.experiments.units import is_finished
 
+    t0 = time.perf_counter()
+    plan = plan_world(cfg, out, sz)
+    t_warm, t_cal = plan.warm_up_s, plan.calibration_s
+    specs = plan.specs
+    n_todo = sum(1 for u in specs if not (resume and is_finished(u)))
+    timings: list[dict[str, Any]] = []
+    batch_start = time.time()
+    prefetch = Prefetch()
+    where = "" if label == "physical" else f" ({label})"
+    run_units(by_cost(specs), workers=workers, resume=resume, backend=backend,
+              address=address, desc=f"reproduce{where}: learning runs", progress=progress,
+              timings=timings, on_started=prefetch.start)
+    batch_end = time.time()
+    prefetch.join()
+    t_units = time.perf_counter() - t0
+    results, _ = grade_world(plan, full=full, workers=workers, backend=backend,
+                             address=address, progress=progress, label=label)
+    if write:
+        _write(results, out)
+    timing = {"wall_s": round(time.perf_counter() - t0, 2), "learning_runs_s": round(t_units, 2),
+              "backend": backend, "workers": workers, "resumed": resume,
+              "calibration_s": round(t_cal, 3), "warm_up_s": round(t_warm, 3),
+              "batch_start": batch_start, "batch_end": batch_end, "units": timings,
+              "runs": len(specs), "run_now": n_todo}
+    if write:
+        write_text_atomic(out / "timing.json", json.dumps(timing, indent=2) + "\n")
+    return results, timing
+
+
+@dataclass
+class WorldPlan:
+    """One world's learning runs (`specs`, for any batch) and what grading them needs once
+    they are finished (`grade_world`). `elegant-mj sweep` plans many of these and runs all
+    their specs in one batch."""
+
+    cfg: Config
+    out: Path
+    sizes: dict[str, Any]
+    configs: tuple[Config, Config, Config]
+    """Experiments 1, 2 and 3's configurations."""
+    dirs: tuple[Path, Path, Path]
+    plans: tuple[dict[str, Any], dict[str, Any]]
+    """Experiments 2 and 3's plans."""
+    specs: list[dict[str, Any]]
+    warm_up_s: float = 0.0
+    calibration_s: float = 0.0
+
+
+def plan_world(cfg: Config, out: Path, sz: dict[str, Any]) -> WorldPlan:
+    """Write `out`'s config.toml and sizes, prepare the loop and calibrate here (once, before
+    any worker forks), and list every learning run of the three experiments at sizes `sz`."""
     from elegant_mj.experiments import footstep_variance as E2
     from elegant_mj.experiments import quick_learning as E1
     from elegant_mj.experiments import weights_size as E3
-    from elegant_mj.experiments.batch import run_units
-    from elegant_mj.experiments.claims_weights import training_length
-    from elegant_mj.experiments.units import is_finished
     from elegant_mj.sim.calibration import calibrate
     from elegant_mj.sim.warm_up import prepare_loop
-    from elegant_mj.sim.world import world_record
 
-    t0 = time.perf_counter()
     out.mkdir(parents=True, exist_ok=True)
     save_toml(cfg, out / "config.toml")
     write_text_atomic(out / SIZES_FILE, json.dumps(sz, indent=2, sort_keys=True) + "\n")
@@ -149,20 +198,31 @@ def _world(cfg: Config, out: Path, *, sz: dict[str, Any], full: bool, workers: i
     p3 = E3.plan(c3, d3, z3["seeds"], z3["scales"], z3.get("snapshots", []),
                  z3.get("frozen_trials", 0))
     specs = E1.seed_specs(c1, d1, z1["seeds"]) + E2.all_specs(p2) + E3.all_specs(p3)
-    n_todo = sum(1 for u in specs if not (resume and is_finished(u)))
-    # Longest runs first, so that the pool does not end waiting on one long straggler.
-    by_cost = sorted(specs, key=unit_cost, reverse=True)
-    timings: list[dict[str, Any]] = []
-    batch_start = time.time()
-    prefetch = Prefetch()
-    where = "" if label == "physical" else f" ({label})"
-    run_units(by_cost, workers=workers, resume=resume, backend=backend, address=address,
-              desc=f"reproduce{where}: learning runs", progress=progress, timings=timings,
-              on_started=prefetch.start)
-    batch_end = time.time()
-    prefetch.join()
-    t_units = time.perf_counter() - t0
+    return WorldPlan(cfg, out, sz, (c1, c2, c3), (d1, d2, d3), (p2, p3), specs, t_warm, t_cal)
 
+
+def by_cost(specs: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Longest runs first, so that the pool does not end waiting on one long straggler."""
+    return sorted(specs, key=unit_cost, reverse=True)
+
+
+def grade_world(plan: WorldPlan, *, full: bool, workers: int | None, backend: str = "process",
+                address: str | None = None, progress: bool = True, label: str = "physical",
+                figures: bool = True) -> tuple[dict[str, Any], list[Any]]:
+    """Analyse a plan whose learning runs are all finished and grade every claim: its results
+    and the graded claims. Without `figures` the experiments' figures are not drawn (the
+    sweep's points: drawing is most of a point's analysis); every number is the same."""
+    from tqdm import tqdm
+
+    from elegant_mj.experiments import footstep_variance as E2
+    from elegant_mj.experiments import quick_learning as E1
+    from elegant_mj.experiments import weights_size as E3
+    from elegant_mj.experiments.claims_weights import training_length
+    from elegant_mj.sim.world import world_record
+
+    (c1, c2, c3), (d1, d2, d3), (p2, p3) = plan.configs, plan.dirs, plan.plans
+    n1 = plan.sizes["quick_learning"]["seeds"]
+    where = "" if label == "physical" else f" ({label})"
     # Every unit is finished now: the experiments' own `run` only analyses (resume=True).
     steps = tqdm(total=4, desc=f"reproduce{where}: analysis", unit="step",
                  disable=not progress, dynamic_ncols=True)
@@ -174,12 +234,12 @@ def _world(cfg: Config, out: Path, *, sz: dict[str, Any], full: bool, workers: i
         # in two forked processes while this one draws Experiment 1's figures: seconds of
         # serial work that would otherwise leave the other core idle.
         with analysis_pool(workers) as ex:
-            f2 = ex.submit(E2.analyse, c2, d2, p2)
-            f3 = ex.submit(E3.analyse, c3, d3, p3)
-            replays = submit_replays(c1, d1, z1["seeds"], ex)
-            s1 = E1.run(c1, d1, seeds=z1["seeds"], workers=workers, resume=True,
-                        backend=backend, address=address, progress=False)
-            s1["extra"] = finish_extras(c1, d1, z1["seeds"], replays)  # every seed's replays
+            f2 = ex.submit(E2.analyse, c2, d2, p2, figures)
+            f3 = ex.submit(E3.analyse, c3, d3, p3, figures)
+            replays = submit_replays(c1, d1, n1, ex)
+            s1 = E1.run(c1, d1, seeds=n1, workers=workers, resume=True,
+                        backend=backend, address=address, progress=False, figures=figures)
+            s1["extra"] = finish_extras(c1, d1, n1, replays)  # every seed's replays
             write_text_atomic(d1 / "summary.json", json.dumps(s1, indent=2) + "\n")
             steps.update(1)
             s2 = f2.result()
@@ -187,23 +247,16 @@ def _world(cfg: Config, out: Path, *, sz: dict[str, Any], full: bool, workers: i
             s3 = f3.result()
             steps.update(1)
         results: dict[str, Any] = {
-            "preset": "full" if full else "quick", "sizes": sz, **world_record(cfg),
+            "preset": "full" if full else "quick", "sizes": plan.sizes,
+            **world_record(plan.cfg),
             "quick_learning": s1, "footstep_variance": s2, "weights_size": s3}
-        results["claims"] = [c.to_dict() for c in R.all_claims(results)]
+        claims = R.all_claims(results)
+        results["claims"] = [c.to_dict() for c in claims]
         results["training_length"] = training_length(results)
-        if write:
-            _write(results, out)
         steps.update(1)
     finally:
         steps.close()
-    timing = {"wall_s": round(time.perf_counter() - t0, 2), "learning_runs_s": round(t_units, 2),
-              "backend": backend, "workers": workers, "resumed": resume,
-              "calibration_s": round(t_cal, 3), "warm_up_s": round(t_warm, 3),
-              "batch_start": batch_start, "batch_end": batch_end, "units": timings,
-              "runs": len(specs), "run_now": n_todo}
-    if write:
-        write_text_atomic(out / "timing.json", json.dumps(timing, indent=2) + "\n")
-    return results, timing
+    return results, claims
 
 
 def unit_cost(u: dict[str, Any]) -> int:

@@ -77,6 +77,40 @@ PRESETS: dict[str, dict[str, Any]] = {
                                          frozen_trials=200),
     },
 }
+# `elegant-mj sweep` grades every claim with reproduce's own code at each grid point, at
+# these sizes: the same experiments, fewer seeds, heights and recorded trials.
+PRESETS["sweep-quick"] = {
+    # A smoke test of the whole map: 660 trials a point, 740 with the frozen tests, so that the
+    # 17 distinct points of the grid fit the 3-minute budget of `sweep --quick`; claims that
+    # need more trials (e.g. "after about 100 trials") grade n/a here.
+    "quick_learning": QuickLearningSizes(seeds=2, trials=60),
+    "footstep_variance": FootstepVarianceSizes(seeds=1, trials=60, post_trials=20,
+                                               heights=[0.2, 0.8, 1.4], baseline_trials=20),
+    "weights_size": WeightsSizeSizes(seeds=1, trials=80, snapshots=[40], frozen_trials=40),
+}
+PRESETS["sweep-full"] = {
+    # Every claim decidable at every point: Exp. 1 at reproduce --full's length with half its
+    # seeds; Exp. 2 at its full training length on four of its seven heights (>= 3 for the
+    # height trend) with 100 recorded trials; Exp. 3 at its full length and snapshots with 4
+    # seeds per scale. 12,300 trials a point (reproduce --full: 41,300), 14,700 with the
+    # frozen tests of the 1.4 runs (200 trials after each of the three lengths).
+    "quick_learning": QuickLearningSizes(seeds=10, trials=150),
+    "footstep_variance": FootstepVarianceSizes(seeds=2, trials=300, post_trials=100,
+                                               baseline_trials=100),
+    "weights_size": WeightsSizeSizes(seeds=4, trials=600, snapshots=[150, 300],
+                                     frozen_trials=200),
+}
+PRESETS["search-full"] = {
+    # The search's candidates with `sweep --full` (sweep_search.py): SWEEP_FULL's lengths with
+    # fewer seeds (Exp. 1: 4, Exp. 2: 1 per height, Exp. 3: 2 per scale) and 50 recorded
+    # trials, 5,800 trials a candidate (7,000 with frozen tests); the best is graded by
+    # reproduce --full itself. With `sweep --quick` they use sweep-quick.
+    "quick_learning": QuickLearningSizes(seeds=4, trials=150),
+    "footstep_variance": FootstepVarianceSizes(seeds=1, trials=300, post_trials=50,
+                                               baseline_trials=50),
+    "weights_size": WeightsSizeSizes(seeds=2, trials=600, snapshots=[150, 300],
+                                     frozen_trials=200),
+}
 QUICK = {k: asdict(v) for k, v in PRESETS["quick"].items()}
 FULL = {k: asdict(v) for k, v in PRESETS["full"].items()}
 SIZES_ENV = "ELEGANT_MJ_REPRODUCE_SIZES"
@@ -88,10 +122,12 @@ DIRS = {"quick_learning": "exp1_quick_learning", "footstep_variance": "exp2_foot
         "weights_size": "exp3_weights_vs_size"}
 
 
-def resolve_sizes(full: bool, sizes: dict[str, dict[str, Any]] | None = None) -> dict[str, Any]:
-    """The preset's sizes, overridden by $ELEGANT_MJ_REPRODUCE_SIZES, then by `sizes`; every
-    value checked against its declaration."""
-    presets = PRESETS["full" if full else "quick"]
+def resolve_sizes(full: bool, sizes: dict[str, dict[str, Any]] | None = None,
+                  presets_of: tuple[str, str] = ("quick", "full")) -> dict[str, Any]:
+    """The preset's sizes (`presets_of`: the quick and full preset names, reproduce's by
+    default, or the sweep's), overridden by $ELEGANT_MJ_REPRODUCE_SIZES, then by `sizes`;
+    every value checked against its declaration."""
+    presets = PRESETS[presets_of[1] if full else presets_of[0]]
     return resolve(presets, [env_layer(SIZES_ENV, list(presets)), sizes or {}])
 
 

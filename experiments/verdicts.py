@@ -21,13 +21,15 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Hashable, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 from typing import Any
 
 import numpy as np
 from scipy import stats
 
-from elegant_mj.experiments.claim_kinds import ALPHA, capped, holm
+from elegant_mj.experiments.claim_kinds import ALPHA, capped, holm, record_seeds
+
+VERDICTS = ("yes", "partly", "no")
 
 # name: (default, range tried, what it is). Every number a verdict compares with is here.
 THRESHOLDS: dict[str, tuple[float, tuple[float, ...], str]] = {
@@ -68,6 +70,9 @@ class Th(dict):  # type: ignore[type-arg]
     def __init__(self, values: dict[str, Any]) -> None:
         super().__init__(values)
         self.used: list[str] = []
+        self.seeds: list[int] | None = None
+        """[seeds that show the claim, seeds graded] of the first per-seed grading the claim
+        called (`universal`, `typical`): its main criterion (later calls are fallbacks)."""
 
     def __getitem__(self, key: str) -> Any:
         if key not in self.used:
@@ -95,9 +100,17 @@ class Claim:
     """That p-value Holm-corrected for the paper's claims that rest on intervals."""
     cap: str | None = None
     """What the verdict falls to when the corrected test is not significant."""
+    seeds: list[int] | None = field(default=None, metadata={"results": False})
+    """[seeds that show it, seeds graded] at the default thresholds (None for a claim not
+    graded seed by seed): the per-seed share `elegant-mj sweep` writes in its heat map. Not
+    part of `to_dict` (results.json of a reproduction is unchanged by it)."""
 
     def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
+        d = asdict(self)
+        for f in fields(self):
+            if f.metadata.get("results", True) is False:
+                d.pop(f.name)
+        return d
 
     def robustness(self) -> str:
         """'stable' or 'fragile: ...' naming each value at which the verdict differs."""
@@ -124,6 +137,7 @@ def evaluate(fns: Sequence[ClaimFn], results: dict[str, Any],
     for fn in fns:
         t = Th(base)
         c = fn(results, t)
+        c.seeds = t.seeds
         if sensitivity and c.verdict != "n/a":
             for key in t.used:
                 rows = [[v, fn(results, Th({**base, key: v})).verdict]
@@ -158,6 +172,7 @@ def _correct(claims: list[Claim]) -> None:
 # ---- grading on seeds ---------------------------------------------------------------------
 
 def universal(contradict: int, n: int, th: Th) -> str:
+    record_seeds(th, n - contradict, n)
     if n == 0:
         return "n/a"
     if contradict == 0:
@@ -166,6 +181,7 @@ def universal(contradict: int, n: int, th: Th) -> str:
 
 
 def typical(ok: int, n: int, th: Th) -> str:
+    record_seeds(th, ok, n)
     if n == 0:
         return "n/a"
     share = ok / n

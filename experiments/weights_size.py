@@ -54,8 +54,8 @@ def plan(cfg: Config, out: Path, seeds: int,
     for sc in scales:
         row = []
         for s in range(seeds):
-            spec = unit_spec(cfg, out, f"s{sc:.1f}-seed-{s:03d}",
-                             changes={"trial.scale": float(sc), "run.seed": s})
+            spec = unit_spec(cfg, out, f"s{sc:.1f}-seed-{s:03d}", changes={
+                "trial.scale": float(sc), "run.seed": cfg.run.seed + s})
             if snaps:
                 spec["snapshots"] = snaps
             if frozen_trials and any(abs(sc - f) < 1e-9 for f in FROZEN_SCALES):
@@ -113,7 +113,7 @@ def scale_summary(scale: float, weights: list[np.ndarray], errors: list[list[int
     }
 
 
-def analyse(cfg: Config, out: Path, p: dict[str, Any]) -> dict[str, Any]:
+def analyse(cfg: Config, out: Path, p: dict[str, Any], figures: bool = True) -> dict[str, Any]:
     """Summaries of the final weights (`per_scale`) and of every snapshot (`by_trials`, the
     final one last), the errors cut at the snapshot's trial."""
     lengths = [*p.get("snapshots", []), cfg.run.trials]
@@ -142,9 +142,10 @@ def analyse(cfg: Config, out: Path, p: dict[str, Any]) -> dict[str, Any]:
         "criterion": CRITERION,
         "per_scale": by_trials[-1]["per_scale"],
         "by_trials": by_trials,
-        "figures": ["fig7_weights_vs_size.png"],
+        "figures": ["fig7_weights_vs_size.png"] if figures else [],
     }
-    fig7(summary, weights, out / summary["figures"][0])
+    if figures:
+        fig7(summary, weights, out / summary["figures"][0])
     write_text_atomic(out / "summary.json", json.dumps(summary, indent=2) + "\n")
     return summary
 

@@ -145,6 +145,19 @@ def _cmd_study(args: argparse.Namespace) -> None:
                   backend=args.backend, address=address, progress=not args.quiet)
 
 
+def _cmd_sweep(args: argparse.Namespace) -> None:
+    from elegant_mj.experiments.sweep import sweep
+
+    workers, address = _workers(args.workers), _address(args)
+    world = args.world
+    args.world = None  # "both" is not a world.kind: the sweep sets it per world
+    with claim(args.out, "sweep") as out:
+        cfg = _resolve(args, _resume_base(args, out))
+        sweep(cfg, out, full=args.full, world=world or cfg.world.kind, workers=workers,
+              backend=args.backend, address=address, resume=args.resume, search=args.search,
+              progress=not args.quiet)
+
+
 def _cmd_model(args: argparse.Namespace) -> None:
     from elegant_mj.sim.model import scene_xml
 
@@ -209,6 +222,6 @@ def _cmd_log(args: argparse.Namespace) -> None:
 
 
 COMMANDS = {"learn": _cmd_learn, "experiment": _cmd_experiment, "reproduce": _cmd_reproduce,
-            "study": _cmd_study,
+            "study": _cmd_study, "sweep": _cmd_sweep,
             "model": _cmd_model, "bench": _cmd_bench, "rollout": _cmd_rollout, "log": _cmd_log,
             "compare": _cmd_compare}

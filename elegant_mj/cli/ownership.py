@@ -67,6 +67,7 @@ def legacy_maker(d: Path) -> str | None:
     its config.toml and the files only that command writes. None: not this project's.
 
     - compare: compare.json;
+    - sweep: sweep.json;
     - reproduce: sizes.json, exp1_quick_learning/, or a results.json with "claims";
     - study NAME: results.json with "study": NAME ("study" alone: its runs/, no results yet);
     - learn: trials.jsonl, checkpoint.npz or calibration.json;
@@ -77,6 +78,8 @@ def legacy_maker(d: Path) -> str | None:
         return None
     if (d / "compare.json").is_file():
         return "compare"
+    if (d / "sweep.json").is_file():
+        return "sweep"
     results = d / "results.json"
     if (d / "sizes.json").is_file() or _is_dir(d / "exp1_quick_learning"):
         return "reproduce"

@@ -110,6 +110,28 @@ def build_parser() -> argparse.ArgumentParser:
     _world_arg(p)
     _config_args(p)
 
+    p = sub.add_parser("sweep", help="which model parameters decide the claims: every claim "
+                       "graded at each value of each parameter, one at a time")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--quick", action="store_true", help="small sizes per point (default)")
+    g.add_argument("--full", action="store_true",
+                   help="sizes that decide every claim at every point (SWEEP_FULL)")
+    p.add_argument("--world", choices=["physical", "kinematic", "both"],
+                   help="the world(s) to sweep in (default: the configuration's world.kind)")
+    p.add_argument("--search", action="store_true",
+                   help="then search the two most decisive parameters' combinations for a "
+                        "setting where every claim holds, and grade the best with reproduce")
+    p.add_argument("--out", default="runs/sweep", metavar="DIR",
+                   help="output directory: a reproduction per point, results.json, figures "
+                        "and REPORT.md (default: %(default)s)")
+    p.add_argument("--workers", type=_int, help="worker processes (default: all cores)")
+    _backend_args(p)
+    p.add_argument("--resume", action="store_true",
+                   help="keep the finished runs and graded points in DIR; the grid, worlds, "
+                        "sizes and configuration must be the ones it was started with")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    _config_args(p)
+
     p = sub.add_parser("study", help="a study beyond the paper: gating, course or noise")
     p.add_argument("name", choices=["gating", "course", "noise"], help="which study")
     g = p.add_mutually_exclusive_group()
