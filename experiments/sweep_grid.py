@@ -55,10 +55,6 @@ def grid_dict(grid: tuple[Axis, ...]) -> list[dict[str, Any]]:
     return [{**asdict(a), "values": list(a.values)} for a in grid]
 
 
-def grid_of(data: Any) -> tuple[Axis, ...]:
-    """A grid back from `grid_dict` (a saved sweep's)."""
-    return tuple(Axis(d["key"], d["name"], d["unit"], tuple(float(v) for v in d["values"]))
-                 for d in data)
 
 
 def with_values(cfg: Config, changes: dict[str, float]) -> Config:

@@ -73,7 +73,7 @@ def run_search(cfg: Config, out: Path, results: dict[str, Any], sz: dict[str, An
     found = []
     for world in results["worlds"]:
         ranked = decisive(results, world)
-        axes = [k for k, nflip in ranked[:N_AXES]]
+        axes = [k for k, _ in ranked[:N_AXES]]
         combos = [dict(zip(axes, vs, strict=True))
                   for vs in itertools.product(*(grid[k]["values"] for k in axes))]
         pts = points(cfg, (world,), (), extra=combos)

@@ -29,8 +29,6 @@ from scipy import stats
 
 from elegant_mj.experiments.claim_kinds import ALPHA, capped, holm, record_seeds
 
-VERDICTS = ("yes", "partly", "no")
-
 # name: (default, range tried, what it is). Every number a verdict compares with is here.
 THRESHOLDS: dict[str, tuple[float, tuple[float, ...], str]] = {
     "instance": (0.5, (0.33, 0.5, 0.67),
