@@ -40,13 +40,19 @@ def instance(ok: int, can: int, th: Any) -> str:
     """yes: the phenomenon in at least a share `instance` of the seeds that can show it (the
     figure's run is representative of them); partly: in at least half that share; no:
     fewer; n/a when no seed can show it."""
-    record_seeds(th, ok, can)
-    if can == 0:
+    return share_verdict(th, ok, can, th["instance"], th["instance"] / 2)
+
+
+def share_verdict(th: Any, ok: int, n: int, yes_at: float, partly_at: float) -> str:
+    """yes when ok/n reaches `yes_at`, partly when it reaches `partly_at`, else no; n/a
+    without seeds. Records the share for the sweep's per-seed cells."""
+    record_seeds(th, ok, n)
+    if n == 0:
         return "n/a"
-    share = ok / can
-    if share >= th["instance"] - 1e-12:
+    share = ok / n
+    if share >= yes_at - 1e-12:
         return "yes"
-    return "partly" if share >= th["instance"] / 2 - 1e-12 else "no"
+    return "partly" if share >= partly_at - 1e-12 else "no"
 
 
 def instance_words(th: Any, denominator: str) -> str:

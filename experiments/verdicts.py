@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 from scipy import stats
 
-from elegant_mj.experiments.claim_kinds import ALPHA, capped, holm, record_seeds
+from elegant_mj.experiments.claim_kinds import ALPHA, capped, holm, record_seeds, share_verdict
 
 # name: (default, range tried, what it is). Every number a verdict compares with is here.
 THRESHOLDS: dict[str, tuple[float, tuple[float, ...], str]] = {
@@ -179,13 +179,7 @@ def universal(contradict: int, n: int, th: Th) -> str:
 
 
 def typical(ok: int, n: int, th: Th) -> str:
-    record_seeds(th, ok, n)
-    if n == 0:
-        return "n/a"
-    share = ok / n
-    if share >= th["typical"] - 1e-12:
-        return "yes"
-    return "partly" if share >= th["partly_share"] - 1e-12 else "no"
+    return share_verdict(th, ok, n, th["typical"], th["partly_share"])
 
 
 def universal_words(th: Th) -> str:
