@@ -5,6 +5,8 @@ worlds first (experiments/attribution.py says why these three and in this order)
 - `kinematic_paper`: the paper's own kinematic world with its constants (`--preset paper`);
   the literals that cannot run even there are replaced by the readings declared in
   `elegant_mj.sim.literals`, and `experiments.literal_evidence` measures why, in this run;
+- `kinematic_paper_rate`: the same, with this reproduction's learning speed (the fields in
+  LEARNING_SPEED, from the configuration being reproduced), and nothing else changed;
 - `kinematic_default`: the kinematic world with this reproduction's own configuration;
 - `physical`: the MuJoCo leg (this directory).
 Each kinematic column is a whole reproduction in its own subdirectory (its results.json,
@@ -20,8 +22,13 @@ from elegant_mj.config import Config
 from elegant_mj.experiments.attribution import HEADING, attribute
 
 DIRS = {"kinematic_paper": "world-kinematic-paper",
+        "kinematic_paper_rate": "world-kinematic-paper-rate",
         "kinematic_default": "world-kinematic-default"}
 """Each kinematic column's subdirectory of the reproduction."""
+
+LEARNING_SPEED = (("controller", "learning_rate"), ("controller", "epsilon"))
+"""The fields of eq. 7 that set how fast the weights move (a_act and epsilon): what the
+`kinematic_paper_rate` column takes from the configuration being reproduced."""
 
 
 def world_columns(cfg: Config) -> list[tuple[str, Config]]:
@@ -33,9 +40,13 @@ def world_columns(cfg: Config) -> list[tuple[str, Config]]:
 
     paper = paper_preset()
     paper.world.kind = "kinematic"
+    rate = copy.deepcopy(paper)
+    for section, name in LEARNING_SPEED:
+        setattr(getattr(rate, section), name, getattr(getattr(cfg, section), name))
     mine = copy.deepcopy(cfg)
     mine.world.kind = "kinematic"
-    return [("kinematic_paper", paper), ("kinematic_default", mine)]
+    return [("kinematic_paper", paper), ("kinematic_paper_rate", rate),
+            ("kinematic_default", mine)]
 
 
 def readings(cfg: Config) -> list[dict[str, Any]]:

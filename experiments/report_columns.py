@@ -1,4 +1,4 @@
-"""The report's blocks that set the worlds side by side: the three-column claims table with
+"""The report's blocks that set the worlds side by side: the claims table in every column with
 its attribution, the checks of the set-up, the paper's constants that cannot run even in
 its own world, and the sizes each column ran at.
 
@@ -51,11 +51,12 @@ def three_columns(results: dict[str, Any]) -> R.Block:
             continue
         cells = [_cell(by[k].get(a["claim"])) for k in keys]
         rows.append([f"{a['section']}: {a['claim']}", a.get("kind") or "", *cells,
-                     a["attributed_to"] or ""])
+                     a["attributed_to"] or "", a.get("lost_to") or ""])
     rows.append(["**tally** (the paper's claims)", "",
-                 *[tally(next(c for c in cols if c["key"] == k)["claims"]) for k in keys], ""])
+                 *[tally(next(c for c in cols if c["key"] == k)["claims"]) for k in keys],
+                 "", ""])
     return R.table(["paper claim", "kind", *[HEADING[k] for k in keys],
-                    "a physical no: first said by"], rows)
+                    "a physical no: first said by", "no from here on: lost to"], rows)
 
 
 def setup_columns(results: dict[str, Any]) -> R.Block:
@@ -100,13 +101,13 @@ def beside(results: dict[str, Any]) -> str:
     if not results.get("columns"):
         return ""
     return (", beside the paper's own kinematic world (its foot passes through the obstacle) "
-            "run with the paper's constants and with ours")
+            "run with the paper's constants, with them at our learning speed, and with ours")
 
 
 def summary_blocks(results: dict[str, Any], claims: list[R.Claim], counts: str
                    ) -> list[R.Block]:
-    """The Summary section the README quotes: with columns, every paper claim in the three
-    worlds with the attribution of each physical "no"; then the set-up checks in each world
+    """The Summary section the README quotes: with columns, every paper claim in every
+    world with the attribution of each physical "no"; then the set-up checks in each world
     and the paper's constants that cannot run even in its own world."""
     if not results.get("columns"):
         return [R.heading("Summary"),
@@ -117,14 +118,16 @@ def summary_blocks(results: dict[str, Any], claims: list[R.Claim], counts: str
         R.heading("Summary"),
         R.para(f"The claims table in short ({counts}); the checks of the set-up are not "
                f"counted; the README quotes it. Every claim is graded by the same functions "
-               f"in three worlds: the paper's own kinematic world with the paper's constants, "
-               f"the same world with this reproduction's configuration, and the physical leg "
-               f"(the tables above). Each column changes one thing from the one before it, so "
-               f"a physical \"no\" is attributed to the first column that says \"no\": the "
-               f"paper's world (its own model already fails our reading of the claim), the "
-               f"defaults (its model passes with its constants, not with ours), or the "
-               f"physics (both kinematic columns pass). Each kinematic column is a whole "
-               f"reproduction in its own subdirectory, with its report."),
+               f"in four worlds, each changing one thing from the one before it: the paper's "
+               f"own kinematic world with the paper's constants; the same with this "
+               f"reproduction's learning speed (a_act and epsilon of eq. 7, nothing else); "
+               f"the kinematic world with this reproduction's configuration (the remaining "
+               f"departures); and the physical leg (the tables above). A physical \"no\" is "
+               f"attributed twice: to the first column that says \"no\", and to the column "
+               f"from which every column says \"no\" (the change that loses the claim for "
+               f"good): the paper's world (its own model fails our reading of the claim), "
+               f"our learning speed, our other defaults, or the physics. Each kinematic "
+               f"column is a whole reproduction in its own subdirectory, with its report."),
         three_columns(results),
         R.para("The checks of the set-up in each world (not counted):"),
         setup_columns(results),

@@ -10,9 +10,10 @@ pool or one Dask cluster serves the whole reproduction and no core idles between
 then each experiment's analysis reads the saved runs.
 
 A physical reproduction first runs the same experiments, at the same sizes, in the paper's
-own kinematic world with the paper's constants and with this configuration
-(experiments/columns.py), each a whole reproduction in its own subdirectory, and grades every
-claim in all three columns with the same functions (experiments/attribution.py).
+own kinematic world with the paper's constants, with them at this configuration's learning
+speed, and with this configuration (experiments/columns.py), each a whole reproduction in its
+own subdirectory, and grades every claim in all four columns with the same functions
+(experiments/attribution.py).
 
 Outputs in `--out`: `results.json` (every number the report states, the claims, and the
 columns), `REPORT.md`, `REPORT.html`, one directory per experiment with its figures and runs,

@@ -1,4 +1,4 @@
-"""Claim kinds, the Holm correction, the set-up table and the three columns' attribution, on
+"""Claim kinds, the Holm correction, the set-up table and the columns' attribution, on
 hand-built results and verdicts."""
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ import pytest
 
 from elegant_mj.experiments import report as R
 from elegant_mj.experiments import report_columns as RC
-from elegant_mj.experiments.attribution import attribute, first_no
+from elegant_mj.experiments.attribution import attribute, first_no, no_from
 from elegant_mj.experiments.claim_kinds import bootstrap_p, holm, instance
 from elegant_mj.experiments.verdicts import DEFAULTS, Claim, Th, evaluate
 
@@ -89,12 +89,28 @@ def test_attribution_names_the_first_column_that_says_no():
     }
     rows = {r["claim"]: r for r in attribute(cols)}
     assert rows["A"]["attributed_to"] == "the paper's world"
-    assert rows["B"]["attributed_to"] == "the defaults"
+    assert rows["B"]["attributed_to"] == "our other defaults"
     assert rows["C"]["attributed_to"] == "the physics"
-    assert rows["D"]["attributed_to"] == "the defaults"  # the paper's world cannot decide
+    assert rows["D"]["attributed_to"] == "our other defaults"  # the paper's world cannot decide
     assert rows["E"]["attributed_to"] is None
     assert rows["B"]["verdicts"] == {"kinematic_paper": "yes", "kinematic_default": "no",
                                      "physical": "no"}
+
+
+def test_a_no_is_lost_where_the_run_of_noes_to_the_physical_leg_starts():
+    v = {"kinematic_paper": "no", "kinematic_paper_rate": "yes", "kinematic_default": "no",
+         "physical": "no"}
+    assert first_no(v) == "kinematic_paper"
+    assert no_from(v) == "kinematic_default"  # held at our learning speed, lost after it
+    assert no_from({**v, "kinematic_default": "yes"}) == "physical"
+    assert no_from({**v, "kinematic_paper_rate": "no"}) == "kinematic_paper"
+    assert no_from({**v, "kinematic_paper_rate": "n/a"}) == "kinematic_paper"  # passed over
+    assert no_from({**v, "kinematic_paper_rate": "partly"}) == "kinematic_default"
+    assert no_from({**v, "physical": "partly"}) is None
+    cols = {k: [_c("A", x)] for k, x in v.items()}
+    (row,) = attribute(cols)
+    assert row["attributed_to"] == "the paper's world"
+    assert row["lost_to"] == "our other defaults"
 
 
 def test_setup_checks_are_shown_apart_and_not_counted():

@@ -83,17 +83,18 @@ def test_process_reproduce_writes_the_report(process_run):
     assert s2["learning_during_recording"] is False and s2["post_trials"] == 4
 
 
-def test_reproduce_grades_every_claim_in_three_worlds(process_run):
+def test_reproduce_grades_every_claim_in_four_worlds(process_run):
     """The kinematic columns are whole reproductions of their own, graded by the same
     functions; each physical "no" names the first column that says "no"."""
     import tomllib
 
-    from elegant_mj.experiments.attribution import BLAME, first_no
+    from elegant_mj.experiments.attribution import BLAME, first_no, no_from
 
     out = process_run
     results = json.loads((out / "results.json").read_text())
     cols = results["columns"]
-    assert [c["key"] for c in cols] == ["kinematic_paper", "kinematic_default", "physical"]
+    assert [c["key"] for c in cols] == ["kinematic_paper", "kinematic_paper_rate",
+                                        "kinematic_default", "physical"]
     texts = [c["claim"] for c in results["claims"]]
     for col in cols:
         assert [c["claim"] for c in col["claims"]] == texts
@@ -105,7 +106,11 @@ def test_reproduce_grades_every_claim_in_three_worlds(process_run):
         assert own["claims"] == col["claims"]  # the column is its world's own grading
         cfg = tomllib.loads((out / col["dir"] / "config.toml").read_text())
         assert cfg["world"]["kind"] == "kinematic"
-        assert cfg["preset"] == ("paper" if col["key"] == "kinematic_paper" else "default")
+        assert cfg["preset"] == ("default" if col["key"] == "kinematic_default" else "paper")
+        if col["key"] == "kinematic_paper_rate":  # the paper's, but our learning speed
+            assert cfg["controller"]["learning_rate"] == 0.3
+            assert cfg["controller"]["epsilon"] == 2.5
+            assert cfg["model"]["tau_flex"] == 5.0
         assert (out / col["dir"] / "REPORT.md").is_file()
     paper_col = cols[0]
     assert {r["name"] for r in paper_col["readings"]} == {
@@ -115,15 +120,19 @@ def test_reproduce_grades_every_claim_in_three_worlds(process_run):
         first = first_no(row["verdicts"])
         assert row["attributed_to"] == (BLAME[first] if first else None)
         assert (row["attributed_to"] is not None) == (row["verdicts"]["physical"] == "no")
+        start = no_from(row["verdicts"])
+        assert row["lost_to"] == (BLAME[start] if start else None)
     md = (out / "REPORT.md").read_text()
     summary = md.split("## Summary")[1].split("\n## ")[0]
     for heading in ("kinematic, paper's constants", "kinematic, our defaults",
-                    "physical (MuJoCo)", "a physical no: first said by"):
+                    "kinematic, paper's constants, our learning speed",
+                    "physical (MuJoCo)", "a physical no: first said by", "lost to"):
         assert heading in summary
     tally_row = next(ln for ln in summary.splitlines() if ln.startswith("| **tally**"))
     n_paper = sum(1 for c in results["claims"] if not c["setup"])
-    counted = sum(int(x.split()[0]) for x in tally_row.split(" | ")[-2].split(";")[0]
-                  .split(", "))
+    cells = [x.strip() for x in tally_row.strip().strip("|").split("|")]
+    physical_tally = cells[2 + [c["key"] for c in cols].index("physical")]
+    counted = sum(int(x.split()[0]) for x in physical_tally.split(";")[0].split(", "))
     assert counted == n_paper < len(results["claims"])  # the set-up checks are not counted
     assert "| tau_FLEX | model.tau_flex = 5.0 |" in md
     assert "## The paper's constants in its own world" in md
