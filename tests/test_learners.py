@@ -69,3 +69,14 @@ def test_each_learner_beats_its_untrained_start(cal, learner):
         assert got <= base - margin, (learner, base, got)
     else:
         assert got >= base + margin, (learner, base, got)
+
+
+def test_ppo_writes_nothing_outside_its_run(cal, tmp_path, monkeypatch):
+    """SB3's default logger makes an empty SB3-<time> directory in the temporary directory at
+    every learn(); the learner's own logger writes nothing."""
+    import tempfile
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    monkeypatch.delenv("SB3_LOGDIR", raising=False)
+    run_learner(_cfg(["compare.ppo_bl_n_steps=16"]), "ppo_bl", 0, 2, cal=cal, eval_trials=2)
+    assert [p.name for p in tmp_path.glob("SB3-*")] == []

@@ -42,6 +42,7 @@ def _run(cfg: Config, cal: Calibration, seed: int, budget: int, on_trial: OnTria
         import torch
         from stable_baselines3 import PPO
         from stable_baselines3.common.callbacks import BaseCallback
+        from stable_baselines3.common.logger import Logger
         from stable_baselines3.common.vec_env import VecNormalize
     except ImportError:
         raise ConfigError("the ppo learners need stable-baselines3 "
@@ -82,6 +83,9 @@ def _run(cfg: Config, cal: Calibration, seed: int, budget: int, on_trial: OnTria
     model = PPO("MlpPolicy", venv, n_steps=n_steps, batch_size=batch,
                 learning_rate=c.ppo_learning_rate if learn else 0.0, gamma=gamma,
                 ent_coef=c.ppo_ent_coef, seed=seed, device="cpu", verbose=0)
+    # SB3's default logger makes an empty /tmp/SB3-<time> directory at every learn(); ours
+    # records nothing (the callback reports every episode), so it writes nothing anywhere.
+    model.set_logger(Logger(folder=None, output_formats=[]))
     per_episode = round(cfg.trial.timeout_cycles * cfg.controller.period
                         / (cfg.env.control_timestep if task == "lift" else cfg.controller.period))
     # An upper bound (every episode a timeout); the callback stops at the budget's last one.
