@@ -20,14 +20,18 @@ import logging
 import os
 import tempfile
 import uuid
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
 from elegant_mj.errors import ConfigError, SimulationError
 from elegant_mj.experiments.units import UnitFn, is_finished, run_unit
 from elegant_mj.files import remove_tree, write_bytes_atomic
+from elegant_mj.sim.cancel import Cancelled, stop_when
 
+_RUNNING = frozenset({"executing", "long-running", "resumed"})
+"""A worker's states of a task that is still wanted while it runs ("resumed": cancelled, then
+asked for again)."""
 RETRIES = 2
 """Extra attempts of a unit whose task raised. A unit whose worker *died* is rescheduled by
 the scheduler itself (`distributed.scheduler.allowed-failures`, 3 by default)."""
@@ -44,15 +48,18 @@ def _import_dask() -> Any:
 
 @contextlib.contextmanager
 def _quiet_dask() -> Iterator[None]:
-    """Keep Dask's INFO chatter off the progress bar, here and in the workers.
+    """Keep Dask's chatter off the progress bar, here and in the workers: a failure is told
+    by the one error line. Warnings too: a cancelled unit's worker logs one per task
+    ("Async instruction ... ended with CancelledError"), the nanny one per worker slow to
+    close.
 
     A dependency installs a root log handler, so `silence_logs` alone does not stop the
-    `distributed` INFO records from propagating; spawned workers read the level from the env.
+    `distributed` records from propagating; spawned workers read the level from the env.
     """
     log = logging.getLogger("distributed")
     level, env = log.level, os.environ.get(_LOG_ENV)
-    log.setLevel(logging.WARNING)
-    os.environ[_LOG_ENV] = "warning"
+    log.setLevel(logging.ERROR)
+    os.environ[_LOG_ENV] = "error"
     try:
         yield
     finally:
@@ -79,7 +86,7 @@ def _client(dd: Any, workers: int | None, address: str | None) -> Iterator[Any]:
     # A random dashboard port, so that clusters of several users on one machine don't clash.
     with dd.LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
                          processes=True, dashboard_address=":0",
-                         silence_logs=logging.WARNING) as cluster, dd.Client(cluster) as client:
+                         silence_logs=logging.ERROR) as cluster, dd.Client(cluster) as client:
         # Its worker processes end with this process, also after a kill -9: Dask sees to that
         # itself (tests/test_worker_lifetime.py checks it), unlike a ProcessPoolExecutor.
         yield client
@@ -91,11 +98,57 @@ def scratch_dir(spec: dict[str, Any], token: str) -> Path:
     return Path(tempfile.gettempdir()) / "elegant_mj-units" / key
 
 
+def _released() -> Callable[[], bool]:
+    """On a Dask worker: true once the scheduler no longer wants the task this thread runs.
+
+    A cancelled future (`client.cancel`), or every future of a client that closed or died,
+    is released by the scheduler, which tells the worker; the running task's state then
+    leaves "executing", but Dask cannot stop its thread: the unit checks before each trial
+    (`sim.cancel`) and stops itself."""
+    from distributed import get_worker
+
+    try:
+        worker = get_worker()
+    except ValueError:  # not on a worker (run_shipped called directly)
+        return lambda: False
+    key = worker.get_current_task()
+
+    def released() -> bool:
+        ts = worker.state.tasks.get(key)
+        return ts is None or ts.state not in _RUNNING
+
+    return released
+
+
+_frozen: list[bool] = []
+
+
+def _freeze_once() -> None:
+    """Once per worker process, the objects of its imports (numba, scipy, MuJoCo: about a
+    million) leave the garbage collector's care. A worker holding them took 3.3 s to exit on
+    a cluster's close, the interpreter's last collections going over them (the nanny kills
+    a worker after 4 s, with a warning); frozen, the close took 0.34 s. What a unit allocates
+    afterwards is collected as usual."""
+    if not _frozen:
+        import gc
+
+        gc.freeze()
+        _frozen.append(True)
+
+
 def run_shipped(spec: dict[str, Any], fn: UnitFn, token: str) -> dict[str, Any]:
     """On a worker: run the unit in a scratch directory; return its result and its files."""
+    _freeze_once()
     scratch = scratch_dir(spec, token)
     scratch.mkdir(parents=True, exist_ok=True)
-    result = fn({**spec, "dir": str(scratch)})
+    try:
+        with stop_when(_released()):
+            result = fn({**spec, "dir": str(scratch)})
+    except Cancelled:
+        # Nobody waits for it (its client was interrupted or is gone). A new batch has a new
+        # token, so nothing would resume from this scratch directory.
+        remove_tree(scratch)
+        raise
     files = {p.relative_to(scratch).as_posix(): p.read_bytes()
              for p in sorted(scratch.rglob("*")) if p.is_file()}
     remove_tree(scratch)
@@ -136,10 +189,11 @@ def run_on_dask(todo: list[dict[str, Any]], workers: int | None = None,
     with _quiet_dask(), _client(dd, workers, address) as client:
         bar = tqdm(total=len(specs), desc=f"{desc} (dask)", unit="run", disable=not progress,
                    dynamic_ncols=True)
+        futures: dict[Any, dict[str, Any]] = {}
         try:
-            futures = {client.submit(run_shipped, s, fn, token, pure=False, retries=retries,
-                                     key=f"unit-{s['name']}-{token[:8]}-{i}"): s
-                       for i, s in enumerate(specs)}
+            for i, s in enumerate(specs):
+                futures[client.submit(run_shipped, s, fn, token, pure=False, retries=retries,
+                                      key=f"unit-{s['name']}-{token[:8]}-{i}")] = s
             for fut in dd.as_completed(futures):
                 spec = futures[fut]
                 name = spec["name"]
@@ -154,6 +208,12 @@ def run_on_dask(todo: list[dict[str, Any]], workers: int | None = None,
                 except Exception as exc:  # the unit's own error, after its retries
                     failures.append((name, exc))
                 bar.update(1)
+        except BaseException:
+            # Interrupted (or an error of ours): nobody will wait for the rest. Cancelled, the
+            # running units stop before their next trial, on our cluster or on another one.
+            with contextlib.suppress(Exception):
+                client.cancel(list(futures), force=True)
+            raise
         finally:
             bar.close()
     if failures:

@@ -20,6 +20,7 @@ from elegant_mj.errors import SimulationError
 from elegant_mj.files import signals_held
 from elegant_mj.sim import course as C
 from elegant_mj.sim import kinematic as KW
+from elegant_mj.sim.cancel import between_trials
 from elegant_mj.sim.course import Course
 from elegant_mj.sim.literals import world_config
 from elegant_mj.sim.model import Obstacle
@@ -129,6 +130,7 @@ class KinematicRunner(RunnerCore):
     def run(self, d0: float, max_steps: int | None = None, extra_steps: int = 0,
             course: Course | None = None) -> TrialResult:
         """One trial from d0, as `TrialRunner.run`."""
+        between_trials()  # a cancelled unit stops here (sim.cancel)
         g = self.physics
         st = self.stepper
         limit = self.max_steps

@@ -14,6 +14,7 @@ from elegant_mj.errors import SimulationError
 from elegant_mj.sim import course as C
 from elegant_mj.sim import kernel as K
 from elegant_mj.sim import sensing as S
+from elegant_mj.sim.cancel import between_trials
 from elegant_mj.sim.course import Course
 from elegant_mj.sim.model import Obstacle
 from elegant_mj.sim.native import MJ_STEP
@@ -148,6 +149,7 @@ class TrialRunner(RunnerCore):
         frames and the per-cycle lists then include what follows; outcome, footfalls, reflexes
         and physics_steps are those at the end. In course mode the trial runs `course`, by
         default the one drawn from (seed, trial) for the stepper's next trial."""
+        between_trials()  # a cancelled unit stops here (sim.cancel)
         ph = self.physics
         st = self.stepper
         limit = self.max_steps
