@@ -798,6 +798,30 @@ def test_signal_during_startup_and_twice(tmp_path):
     one_error_line(err, "interrupted by SIGTERM")
 
 
+@pytest.mark.parametrize(("sig", "code"), [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_an_interrupt_reported_as_an_import_error_is_the_interrupt(sig, code, capsys):
+    # A signal that lands in a C extension's module init (pybind11's: MuJoCo) comes out as
+    # "ImportError: initialization failed", the interrupt its cause; a sweep of signals at
+    # start-up saw it as "internal error ... ImportError" with exit 2 (tests/test_signals.py).
+    from elegant_mj.cli.safety import Interrupted, run_guarded
+
+    def command(_arg: object) -> int:
+        try:
+            raise Interrupted(sig)
+        except Interrupted as exc:
+            raise ImportError("initialization failed") from exc
+
+    def cleanup_fails(_arg: object) -> int:  # an error while the interrupt unwinds
+        try:
+            raise Interrupted(sig)
+        finally:
+            raise OSError(5, "Input/output error")
+
+    for fn in (command, cleanup_fails):
+        assert run_guarded(fn, None) == code
+        one_error_line(capsys.readouterr().err, f"interrupted by {signal.Signals(sig).name}")
+
+
 def test_ctrl_c_to_the_process_group_of_an_experiment(tmp_path):
     # A terminal's Ctrl-C reaches the workers too: still one line from the parent, exit 130.
     proc = _spawn(["experiment", "quick-learning", "--out", str(tmp_path / "e"), "--seeds",

@@ -103,6 +103,26 @@ def os_error_text(exc: OSError) -> str:
     return f"{name}: {reason}" if name else reason
 
 
+def _signal_behind(exc: BaseException) -> int | None:
+    """The signal an error stands for, if it was raised in the signal's place or while one
+    was being handled. A C extension's module init that the interrupt lands in (pybind11's,
+    MuJoCo's) reports it as "ImportError: initialization failed" with the interrupt as its
+    cause: the command was interrupted, not broken."""
+    seen: set[int] = set()
+    todo: list[BaseException | None] = [exc.__cause__, exc.__context__]
+    while todo:
+        e = todo.pop()
+        if e is None or id(e) in seen:
+            continue
+        seen.add(id(e))
+        if isinstance(e, Interrupted):
+            return e.signum
+        if isinstance(e, KeyboardInterrupt):
+            return signal.SIGINT
+        todo += [e.__cause__, e.__context__]
+    return None
+
+
 def run_guarded(fn: Callable[[Any], int], arg: Any) -> int:
     """Run `fn(arg)` and map every way it can fail to (one stderr line, exit code)."""
     sig = _Signals()
@@ -110,9 +130,15 @@ def run_guarded(fn: Callable[[Any], int], arg: Any) -> int:
     _said.clear()
     try:
         try:
-            code = fn(arg)
-            sys.stdout.flush()  # a closed pipe shows here, not at interpreter exit
-            return code
+            try:
+                code = fn(arg)
+                sys.stdout.flush()  # a closed pipe shows here, not at interpreter exit
+                return code
+            except Exception as exc:
+                signum = _signal_behind(exc)
+                if signum is None:
+                    raise
+                raise Interrupted(signum) from exc
         except Interrupted as exc:
             say(_interrupt_text(exc.signum))
             return EXIT_CODES[exc.signum]
