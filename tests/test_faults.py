@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import os
 import resource
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -85,6 +86,61 @@ def test_disk_full_while_logging(tmp_path):
         assert rec.returncode == 0, rec.stderr
     finally:
         subprocess.run(["umount", "-l", str(mnt)], capture_output=True)
+
+
+# EIO: no way was found to make a regular file fail with EIO on this machine without root
+# (a pty slave gives a real EIO once its master closes, but the MCAP writer needs a seekable
+# file and the CLI refuses a device as log.mcap; a closed pipe gives EPIPE; /dev/full
+# ENOSPC). So the error is injected at the real write(2) call, below every line of the
+# project's code: an LD_PRELOAD library whose write() fails with EIO, as a failing disk's
+# would, once log.mcap has taken its byte budget. Everything above it is the real command.
+_EIO_SHIM = r"""
+#define _GNU_SOURCE
+#include <dlfcn.h>
+#include <errno.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <unistd.h>
+static ssize_t (*real_write)(int, const void *, size_t);
+static long long budget = -1;
+ssize_t write(int fd, const void *buf, size_t n) {
+    if (!real_write) real_write = (ssize_t (*)(int, const void *, size_t))dlsym(RTLD_NEXT, "write");
+    if (budget < 0) { const char *e = getenv("EIO_AFTER_BYTES"); budget = e ? atoll(e) : 0; }
+    char link[64], path[4096];
+    snprintf(link, sizeof link, "/proc/self/fd/%d", fd);
+    ssize_t k = readlink(link, path, sizeof path - 1);
+    if (k > 9) {
+        path[k] = 0;
+        if (strcmp(path + k - 9, "/log.mcap") == 0) {
+            if ((long long)n > budget) { errno = EIO; return -1; }
+            budget -= (long long)n;
+        }
+    }
+    return real_write(fd, buf, n);
+}
+"""
+
+
+def _eio_shim(tmp: Path) -> Path:
+    cc = shutil.which("cc") or shutil.which("gcc")
+    if not cc:
+        pytest.skip("needs a C compiler for the EIO write shim")
+    src, lib = tmp / "eio.c", tmp / "eio.so"
+    src.write_text(_EIO_SHIM)
+    subprocess.run([cc, "-shared", "-fPIC", "-o", str(lib), str(src), "-ldl"], check=True,
+                   capture_output=True)
+    return lib
+
+
+def test_io_error_while_logging(tmp_path):
+    lib = _eio_shim(tmp_path)
+    out = tmp_path / "run"
+    r = _run(["learn", "--out", str(out), "--mcap", "--trials", "40", *TINY], tmp_path,
+             env={"LD_PRELOAD": str(lib), "EIO_AFTER_BYTES": "150000"})
+    assert (out / "log.mcap").stat().st_size <= 150_000  # the budget was reached mid-run
+    _check_log_fault(out, r, "Input/output error", tmp_path)
+    assert str(out / "log.mcap") in r.stderr  # the line names the file
 
 
 def _session_cache() -> Path:
