@@ -7,6 +7,7 @@ and reads the verdict and the thresholds column back from the Markdown row.
 
 from __future__ import annotations
 
+import json
 import math
 from typing import Any
 
@@ -327,18 +328,59 @@ def test_zero_zones_count_runs_in_windows():
     assert zero_zones(np.zeros(40))["all_zero"] and not z["all_zero"]
 
 
+def _tables(text: str) -> list[list[str]]:
+    """The markdown tables of `text`, each as its lines."""
+    tables: list[list[str]] = []
+    last = False
+    for ln in text.splitlines():
+        row = ln.startswith("|")
+        if row and not last:
+            tables.append([])
+        if row:
+            tables[-1].append(ln)
+        last = row
+    return tables
+
+
 def test_readme_quotes_the_committed_report():
     """The claims summary in docs/RESULTS.md (the README's details) is the committed full
-    run's, line for line; the README's own tally is checked by tests/test_doc_figures.py."""
+    run's, line for line: every paper claim in every column with its attribution, and the
+    set-up checks; the README's own tallies are checked by tests/test_doc_figures.py."""
     from pathlib import Path
 
     root = Path(__file__).resolve().parents[1]
     report = (root / "docs" / "reproduction" / "REPORT.md").read_text(encoding="utf-8")
+    results = json.loads((root / "docs" / "reproduction" / "results.json").read_text())
     readme = (root / "docs" / "RESULTS.md").read_text(encoding="utf-8")
     assert "Preset: **full**" in report
     summary = report.split("## Summary\n")[1].split("\n## ")[0]
-    rows = [ln for ln in summary.splitlines() if ln.startswith("|")]
-    assert len(rows) == 2 + 16
-    assert "\n".join(rows) in readme
+    claims, setup = _tables(summary)
+    n_paper = sum(1 for c in results["claims"] if not c["setup"])
+    assert len(claims) == 2 + n_paper + 1  # header, rule, claims, tally
+    assert len(setup) == 2 + len(results["claims"]) - n_paper
+    assert "\n".join(claims) in readme
+    assert "\n".join(setup) in readme
     tally = summary.split("The claims table in short (")[1].split(")")[0]
     assert f"(full run: {tally})." in readme
+
+
+def test_readme_names_each_physical_no_and_where_it_is_lost():
+    """The README's table of the physical disagreements is the committed attribution: one
+    row per physical "no", its verdict in every column and the column it is lost to."""
+    from pathlib import Path
+
+    from elegant_mj.experiments.attribution import KEYS
+
+    root = Path(__file__).resolve().parents[1]
+    results = json.loads((root / "docs" / "reproduction" / "results.json").read_text())
+    readme = (root / "README.md").read_text(encoding="utf-8")
+    block = readme.split("<!-- columns -->\n")[1].split("<!-- /columns -->")[0]
+    rows = [[x.strip() for x in ln.strip().strip("|").split("|")]
+            for ln in block.splitlines()[2:]]
+    noes = [a for a in results["attribution"]
+            if not a["setup"] and a["verdicts"]["physical"] == "no"]
+    assert noes and len(rows) == len(noes)
+    for row, a in zip(rows, noes, strict=True):
+        assert row[0] == f"{a['section']}: {a['claim']}"
+        assert row[1:-1] == [a["verdicts"][k] for k in KEYS]
+        assert row[-1] == a["lost_to"]
