@@ -93,3 +93,23 @@ def test_bad_arguments(cal):
     envs.reset(seed=0)
     with pytest.raises(ValueError, match="finite"):
         envs.step(np.array([[0.0], [np.nan]]))
+
+
+def test_hostile_calls_end_in_clear_errors(cal):
+    # Found by trying the vector env as a hostile user (issue 23 item 4): a step after close
+    # read the legs' freed MuJoCo data through raw addresses (a segmentation fault), a
+    # wrong-shaped action was numpy's "cannot reshape", a float seed "not iterable".
+    envs = SteppingVectorEnv(2, calibration=cal, overrides=SHORT)
+    envs.reset(seed=np.int64(0))
+    for bad in (np.zeros(5), np.zeros((2, 2)), [[0.0], "x"], np.array([np.inf, 0.0])):
+        with pytest.raises(ValueError, match="actions must be 2 finite numbers"):
+            envs.step(bad)
+    for seed in (1.5, True, "0"):
+        with pytest.raises(TypeError, match="seed"):
+            envs.reset(seed=seed)
+    obs, *_ = envs.step(np.zeros((2, 1), dtype=np.float32))  # still usable after refusals
+    assert envs.observation_space.contains(obs)
+    envs.close()
+    for call in (lambda: envs.step(np.zeros((2, 1))), lambda: envs.reset(seed=0)):
+        with pytest.raises(RuntimeError, match="closed SteppingVectorEnv"):
+            call()

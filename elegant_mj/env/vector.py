@@ -26,7 +26,7 @@ from elegant_mj.env import vector_step as V
 from elegant_mj.env.bl_env import SteppingBLEnv
 from elegant_mj.env.episode import ES_FELL
 from elegant_mj.env.gym_env import SteppingEnv
-from elegant_mj.errors import ConfigError, SimulationError
+from elegant_mj.errors import ArgumentError, ConfigError, SimulationError
 from elegant_mj.sim import sensing as S
 from elegant_mj.sim.native import MJ_STEP
 
@@ -126,12 +126,16 @@ class SteppingVectorEnv(VectorEnv):
     def reset(self, *, seed: int | list[int | None] | None = None,
               options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
         """Reset every leg. An int seed s seeds leg i with s + i (Gymnasium's convention)."""
-        if seed is None or isinstance(seed, int | np.integer):
+        self._check_open("reset")
+        if seed is None or (isinstance(seed, int | np.integer) and not isinstance(seed, bool)):
             seeds = [None if seed is None else int(seed) + i for i in range(self.num_envs)]
-        else:
-            seeds = list(seed)
+        elif isinstance(seed, list | tuple):
+            seeds = list(seed)  # each checked by its leg's reset
             if len(seeds) != self.num_envs:
                 raise ConfigError(f"reset got {len(seeds)} seeds for {self.num_envs} envs")
+        else:
+            raise ArgumentError(f"seed must be an integer, a list of {self.num_envs} seeds or "
+                                f"None, got {seed!r}")
         obs = np.empty(self.observation_space.shape, dtype=np.float32)
         infos: dict[str, Any] = {}
         for i, (env, s) in enumerate(zip(self.envs, seeds, strict=True)):
@@ -143,12 +147,10 @@ class SteppingVectorEnv(VectorEnv):
 
     def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
                                           dict[str, Any]]:
+        self._check_open("step")
         if not self._ready:
             raise RuntimeError("call reset() before step()")
-        a = np.asarray(actions, dtype=np.float64).reshape(self.num_envs, -1)
-        if a.shape[1] != 1 or not np.all(np.isfinite(a)):
-            raise ValueError(f"actions must be {self.num_envs} finite numbers, shape "
-                             f"({self.num_envs}, 1); got {np.shape(actions)}")
+        a = self._checked_actions(actions)
         lo = float(self.single_action_space.low[0])
         hi = float(self.single_action_space.high[0])
         u = np.clip(a[:, 0], lo, hi)
@@ -195,7 +197,27 @@ class SteppingVectorEnv(VectorEnv):
             self._point(i)
         return obs, rewards, term, trunc, infos
 
+    def _check_open(self, what: str) -> None:
+        # The compiled step reads each leg's MuJoCo data through raw addresses: after close
+        # they point at freed memory (a step there was a segmentation fault).
+        if self.closed:
+            raise RuntimeError(f"{what}() on a closed SteppingVectorEnv; make a new one")
+
+    def _checked_actions(self, actions: Any) -> np.ndarray:
+        n = self.num_envs
+        want = f"actions must be {n} finite numbers, shape ({n}, 1)"
+        try:
+            a = np.asarray(actions, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ValueError(f"{want}; got {actions!r:.80}") from None
+        if a.size != n or a.ndim > 2 or (a.ndim == 2 and a.shape[1] != 1):
+            raise ValueError(f"{want}; got shape {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"{want}; got {a.reshape(-1).tolist()}")
+        return a.reshape(n, 1)
+
     def close_extras(self, **kwargs: Any) -> None:
+        self._ready = False
         for env in self.envs:
             env.close()
 
