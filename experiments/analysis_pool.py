@@ -1,37 +1,10 @@
-"""The executors of the reproduction's analysis: two forked processes (or inline calls with
-`--workers 1`), and the thread that imports the analysis modules while the workers run."""
+"""The executors of the reproduction's analysis: two forked processes, or inline calls with
+`--workers 1`."""
 
 from __future__ import annotations
 
-import contextlib
 import os
-import threading
 from typing import Any
-
-
-class Prefetch:
-    """Imports `lazy.ANALYSIS` on a thread while the workers run, instead of serially after
-    them. Started only once the pool's workers are forked (`run_units(on_started=...)`), so
-    that no worker inherits a module half-imported."""
-
-    def __init__(self) -> None:
-        self._thread: threading.Thread | None = None
-
-    def start(self) -> None:
-        self._thread = threading.Thread(target=self._run, name="prefetch", daemon=True)
-        self._thread.start()
-
-    @staticmethod
-    def _run() -> None:
-        from elegant_mj.experiments.lazy import ANALYSIS
-
-        for module in ANALYSIS:
-            with contextlib.suppress(Exception):  # the analysis imports it again, and reports
-                module.load()
-
-    def join(self) -> None:
-        if self._thread is not None:
-            self._thread.join()
 
 
 class _Inline:

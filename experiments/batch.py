@@ -6,7 +6,6 @@ between the two, so that neither backend imports the other or this dispatcher (n
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from typing import Any
 
 from elegant_mj.errors import ConfigError
@@ -24,13 +23,8 @@ from elegant_mj.experiments.units import (
 def run_units(specs: list[dict[str, Any]], workers: int | None = None, resume: bool = True,
               backend: str = "process", address: str | None = None, desc: str = "runs",
               progress: bool = True, fn: UnitFn = run_unit,
-              timings: list[dict[str, Any]] | None = None,
-              on_started: Callable[[], None] | None = None) -> list[dict[str, Any]]:
+              timings: list[dict[str, Any]] | None = None) -> list[dict[str, Any]]:
     """Run every unfinished unit; return all units' results in the order of `specs`.
-
-    `on_started` is called once the units are submitted (on the process backend: once its
-    workers are forked, so that the caller may start threads without a fork copying them
-    half-way through anything), or at once if nothing needs running.
 
     `fn` runs one unit (default `run_unit`; the studies pass `run_study_unit`). Every unit
     carries its configuration's calibration, computed here once per physics key.
@@ -48,16 +42,12 @@ def run_units(specs: list[dict[str, Any]], workers: int | None = None, resume: b
     if todo and backend == "dask":
         from elegant_mj.experiments.dask_backend import run_on_dask
 
-        if on_started is not None:
-            on_started()
         done = run_on_dask(todo, workers=workers, address=address, desc=desc,
                            progress=progress, fn=fn)
     elif todo:
         from elegant_mj.experiments.pool import run_on_processes
 
-        done = run_on_processes(todo, workers, desc, progress, fn, on_started=on_started)
-    elif on_started is not None:
-        on_started()
+        done = run_on_processes(todo, workers, desc, progress, fn)
     if timings is not None:
         timings.extend(r["timing"] for r in done if isinstance(r, dict) and "timing" in r)
     return [load_unit(s) for s in specs]

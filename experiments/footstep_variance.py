@@ -24,7 +24,7 @@ import numpy as np
 
 from elegant_mj.config import Config, save_toml
 from elegant_mj.experiments.batch import run_units
-from elegant_mj.experiments.lazy import plt
+from elegant_mj.experiments.figures import pyplot
 from elegant_mj.experiments.units import unit_spec
 from elegant_mj.files import save_figure, write_text_atomic
 from elegant_mj.sim.calibration import calibrate
@@ -221,6 +221,7 @@ def _bin_centres() -> np.ndarray:
 
 def fig6_surface(s: dict[str, Any], path: Path) -> None:
     """The paper's Fig. 6: SD over (distance bin, height) as a 3-D surface."""
+    plt = pyplot()
     x = _bin_centres()
     y = np.array(s["heights"])
     z = _nan(s["sd"])
@@ -255,6 +256,7 @@ def fig6_surface(s: dict[str, Any], path: Path) -> None:
 
 def fig6_lines(s: dict[str, Any], path: Path) -> None:
     """Fig. 6 flattened: SD against distance bin, one line per height, and the baseline."""
+    plt = pyplot()
     x = _bin_centres()
     z, e = _nan(s["sd"]), _nan(s["sd_spread"])
     fig, ax = plt.subplots(figsize=(7.5, 4.2))

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import contextlib
 import os
-from collections.abc import Callable
 from concurrent.futures import Future, ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any
@@ -41,23 +40,42 @@ class StoppablePool(ProcessPoolExecutor):
         return super().__exit__(exc_type, exc, tb)
 
 
+def _worlds(todo: list[dict[str, Any]]) -> tuple[str, ...]:
+    """The worlds (`world.kind`) of a batch's units, each once (a sweep may mix both): from
+    an experiment unit's saved "config", or a learner unit's `Config` ("cfg")."""
+    kinds = {s["cfg"].world.kind if "cfg" in s
+             else str(s.get("config", {}).get("world", {}).get("kind", "physical"))
+             for s in todo}
+    return tuple(sorted(kinds)) or ("physical",)
+
+
+def _start_worker(parent: int, worlds: tuple[str, ...]) -> None:
+    """A worker's start: it dies with `parent`, and has the compiled loop of each of the
+    batch's worlds (inherited from a parent that prepared it; otherwise loaded or compiled
+    here, once, before its first unit)."""
+    from elegant_mj.config import Config
+    from elegant_mj.sim.world import prepare_loop
+
+    die_with_parent(parent)
+    for kind in worlds:
+        cfg = Config()
+        cfg.world.kind = kind
+        prepare_loop(cfg)
+
+
 def run_on_processes(todo: list[dict[str, Any]], workers: int | None, desc: str = "runs",
-                     progress: bool = True, fn: UnitFn = run_unit,
-                     on_started: Callable[[], None] | None = None) -> list[dict[str, Any]]:
+                     progress: bool = True, fn: UnitFn = run_unit) -> list[dict[str, Any]]:
     """Run every spec of `todo` on a process pool; return what `fn` returned, in order of
-    completion. Raises SimulationError if a worker process dies. `on_started` is called once
-    every unit is submitted: a fork-context pool has forked all its workers by then."""
+    completion. Raises SimulationError if a worker process dies."""
     from tqdm import tqdm
 
     bar = tqdm(total=len(todo), desc=desc, unit="run", disable=not progress, dynamic_ncols=True)
     done: list[dict[str, Any]] = []
-    ex = StoppablePool(max_workers=workers, initializer=die_with_parent,
-                       initargs=(os.getpid(),))
+    ex = StoppablePool(max_workers=workers, initializer=_start_worker,
+                       initargs=(os.getpid(), _worlds(todo)))
     try:
         futures: dict[Future[dict[str, Any]], dict[str, Any]] = {
             ex.submit(fn, s): s for s in todo}
-        if on_started is not None:
-            on_started()
         for fut in as_completed(futures):
             try:
                 done.append(fut.result())

@@ -18,7 +18,7 @@ import numpy as np
 
 from elegant_mj.config import Config, save_toml
 from elegant_mj.experiments.batch import run_units
-from elegant_mj.experiments.lazy import plt
+from elegant_mj.experiments.figures import pyplot
 from elegant_mj.experiments.units import unit_spec
 from elegant_mj.files import save_figure, write_text_atomic
 from elegant_mj.sim import kernel as K
@@ -60,6 +60,7 @@ def relaxation(cfg: Config, res: TrialResult) -> tuple[float, float]:
 
 
 def _obstacle_patch(ax: Any, scale: float, stride_u: float) -> None:
+    plt = pyplot()
     w = OBSTACLE_WIDTH_U * scale / stride_u
     ax.add_patch(plt.Rectangle((-w, 0), w, OBSTACLE_HEIGHT_U * scale, color="0.6", alpha=0.6,
                                label=f"obstacle (scale {scale})"))
@@ -76,6 +77,7 @@ def fig3(cfg: Config, w: np.ndarray, d0: float, path: Path | None) -> dict[str, 
            "after_outcome": after.outcome}
     if path is None:
         return out
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(8, 3.5))
     for res, style, label in ((before, "-", "before learning"), (after, "-", "after learning")):
         f = res.frames
@@ -98,7 +100,8 @@ def fig3(cfg: Config, w: np.ndarray, d0: float, path: Path | None) -> dict[str, 
 def fig4(cfg: Config, w: np.ndarray, d0s: list[float], path: Path | None) -> dict[str, Any]:
     """Fig. 4's replays from `d0s`, drawn into `path` (None: not drawn)."""
     nominal = cfg.controller.tonic_bl
-    fig, ax = plt.subplots(figsize=(8, 3.5)) if path is not None else (None, None)
+    plt = pyplot() if path is not None else None
+    fig, ax = plt.subplots(figsize=(8, 3.5)) if plt is not None else (None, None)
     peak, after = [], []
     for d0 in d0s:
         res = replay(cfg, w, d0, after_cycles=AFTER_CYCLES)
@@ -141,6 +144,7 @@ def error_matrix(run_dirs: list[Path], trials: int) -> np.ndarray:
 
 
 def fig5(err: np.ndarray, path: Path, title: str = "Fig. 5") -> None:
+    plt = pyplot()
     seeds, trials = err.shape
     x = np.arange(1, trials + 1)
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True)

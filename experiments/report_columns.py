@@ -8,14 +8,10 @@ so a resumed or re-rendered report says the same.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
+from elegant_mj.experiments import report as R
 from elegant_mj.experiments.attribution import HEADING, KEYS
-
-if TYPE_CHECKING:
-    from elegant_mj.experiments import report as R
-else:
-    from elegant_mj.experiments.lazy import report as R
 
 
 def paper(claims: list[dict[str, Any]]) -> list[dict[str, Any]]:

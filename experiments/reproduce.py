@@ -28,11 +28,10 @@ import json
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from elegant_mj.config import Config, save_toml
-from elegant_mj.experiments.analysis_pool import Prefetch, analysis_pool
-from elegant_mj.experiments.reproduce_report import report_blocks
+from elegant_mj.experiments.analysis_pool import analysis_pool
 from elegant_mj.experiments.reproduce_sizes import (
     DIRS,
     EXP1_SCALE,
@@ -48,11 +47,6 @@ from elegant_mj.files import write_text_atomic
 
 __all__ = ["FULL", "QUICK", "SIZES_ENV", "WorldPlan", "by_cost", "check_resume", "grade_world",
            "plan_world", "reproduce", "resolve_sizes"]
-
-if TYPE_CHECKING:
-    from elegant_mj.experiments import report as R
-else:
-    from elegant_mj.experiments.lazy import report as R
 
 
 def _with(cfg: Config, trials: int, scale: float | None = None) -> Config:
@@ -104,6 +98,9 @@ def reproduce(cfg: Config, out: Path, full: bool = False, workers: int | None = 
 
 def _write(results: dict[str, Any], out: Path) -> None:
     """results.json and the report rendered from it."""
+    from elegant_mj.experiments import report as R
+    from elegant_mj.experiments.reproduce_report import report_blocks
+
     claims = [R.Claim(**c) for c in results["claims"]]
     write_text_atomic(out / "results.json", json.dumps(results, indent=2) + "\n")
     blocks = report_blocks(results, claims, (out / "config.toml").read_text())
@@ -127,13 +124,11 @@ def _world(cfg: Config, out: Path, *, sz: dict[str, Any], full: bool, workers: i
     n_todo = sum(1 for u in specs if not (resume and is_finished(u)))
     timings: list[dict[str, Any]] = []
     batch_start = time.time()
-    prefetch = Prefetch()
     where = "" if label == "physical" else f" ({label})"
     run_units(by_cost(specs), workers=workers, resume=resume, backend=backend,
               address=address, desc=f"reproduce{where}: learning runs", progress=progress,
-              timings=timings, on_started=prefetch.start)
+              timings=timings)
     batch_end = time.time()
-    prefetch.join()
     t_units = time.perf_counter() - t0
     results, _ = grade_world(plan, full=full, workers=workers, backend=backend,
                              address=address, progress=progress, label=label)
@@ -175,7 +170,7 @@ def plan_world(cfg: Config, out: Path, sz: dict[str, Any]) -> WorldPlan:
     from elegant_mj.experiments import quick_learning as E1
     from elegant_mj.experiments import weights_size as E3
     from elegant_mj.sim.calibration import calibrate
-    from elegant_mj.sim.warm_up import prepare_loop
+    from elegant_mj.sim.world import prepare_loop
 
     out.mkdir(parents=True, exist_ok=True)
     save_toml(cfg, out / "config.toml")
@@ -251,6 +246,8 @@ def grade_world(plan: WorldPlan, *, full: bool, workers: int | None, backend: st
             "preset": "full" if full else "quick", "sizes": plan.sizes,
             **world_record(plan.cfg),
             "quick_learning": s1, "footstep_variance": s2, "weights_size": s3}
+        from elegant_mj.experiments import report as R
+
         claims = R.all_claims(results)
         results["claims"] = [c.to_dict() for c in claims]
         results["training_length"] = training_length(results)

@@ -2,16 +2,12 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
+from elegant_mj.experiments import report as R
 from elegant_mj.experiments import report_columns as RC
 from elegant_mj.experiments.reproduce_sizes import DIRS
 from elegant_mj.sim.world import ON_WORLD
-
-if TYPE_CHECKING:
-    from elegant_mj.experiments import report as R
-else:
-    from elegant_mj.experiments.lazy import report as R
 
 
 def _pm(m: float | None, e: float | None) -> str:

@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 
+from elegant_mj.experiments.figures import pyplot
 from elegant_mj.files import save_figure
 
 COLOURS = {"yes": "#4caf50", "partly": "#ffc107", "no": "#e53935", "n/a": "#bdbdbd"}
@@ -29,10 +30,7 @@ def columns(results: dict[str, Any], world: str) -> list[tuple[dict[str, Any], A
 
 
 def heatmap(results: dict[str, Any], world: str, path: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
     from matplotlib.colors import ListedColormap
 
     cols = columns(results, world)
@@ -66,10 +64,7 @@ def heatmap(results: dict[str, Any], world: str, path: Path) -> None:
 
 
 def lines(results: dict[str, Any], world: str, path: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     cols = columns(results, world)
     grid = results["grid"]

@@ -4,15 +4,11 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
+from elegant_mj.experiments import report as R
 from elegant_mj.experiments.sweep_figures import claim_label, columns, heatmap, lines
 from elegant_mj.files import write_text_atomic
-
-if TYPE_CHECKING:
-    from elegant_mj.experiments import report as R
-else:
-    from elegant_mj.experiments.lazy import report as R
 
 
 def flips(results: dict[str, Any]) -> list[dict[str, Any]]:

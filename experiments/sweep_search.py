@@ -19,15 +19,11 @@ from __future__ import annotations
 import copy
 import itertools
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from elegant_mj.config import Config
+from elegant_mj.experiments import report as R
 from elegant_mj.experiments.sweep_report import decisive
-
-if TYPE_CHECKING:
-    from elegant_mj.experiments import report as R
-else:
-    from elegant_mj.experiments.lazy import report as R
 
 N_AXES = 2
 

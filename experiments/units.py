@@ -149,7 +149,7 @@ def run_unit(spec: dict[str, Any]) -> dict[str, Any]:
 
     from elegant_mj.logs.run_logger import optional_logger
     from elegant_mj.sim.runner import learn
-    from elegant_mj.sim.warm_up import prepare_loop
+    from elegant_mj.sim.world import prepare_loop
 
     t_start = time.time()
     t0 = time.perf_counter()

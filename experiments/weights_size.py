@@ -20,7 +20,7 @@ import numpy as np
 
 from elegant_mj.config import Config, save_toml
 from elegant_mj.experiments.batch import run_units
-from elegant_mj.experiments.lazy import plt
+from elegant_mj.experiments.figures import pyplot
 from elegant_mj.experiments.units import frozen_name, unit_spec
 from elegant_mj.experiments.zones import BROAD_RUN, CENTRES, HALF_WINDOW, ZERO_W, zero_zones
 from elegant_mj.files import save_figure, write_text_atomic
@@ -151,6 +151,7 @@ def analyse(cfg: Config, out: Path, p: dict[str, Any], figures: bool = True) -> 
 
 
 def fig7(s: dict[str, Any], weights: list[np.ndarray], path: Path) -> None:
+    plt = pyplot()
     n = len(s["per_scale"])
     fig, axes = plt.subplots(n, 1, figsize=(8, 2.4 * n + 0.6), sharex=True, squeeze=False)
     for ax, ps, W, letter in zip(axes[:, 0], s["per_scale"], weights, "ABCDEFG", strict=False):

@@ -211,19 +211,35 @@ def test_bench_counts_the_physics_steps_it_times(cal):
 
 @pytest.mark.parametrize("first", ["elegant_mj", "gymnasium"])
 def test_registered_whichever_is_imported_first(first):
-    """In a fresh process: the id is there after both imports, in either order, and
-    `import elegant_mj` alone does not import gymnasium (command-line start-up time)."""
+    """In a fresh process: `import elegant_mj.env` registers the id through Gymnasium's own
+    `register` (Gymnasium 1.x has no entry-point plugins), before or after gymnasium, with no
+    import hook in `sys.meta_path`; `import elegant_mj` alone imports no gymnasium (the command
+    line's start-up), and the environment module waits for `make`."""
     import subprocess
     import sys
 
-    other = "gymnasium" if first == "elegant_mj" else "elegant_mj"
-    code = (f"import sys, {first}; alone = 'gymnasium' in sys.modules; import {other}; "
-            "import gymnasium; print(alone, 'elegant_mj/Stepping-v0' in gymnasium.registry)")
+    first = "elegant_mj.env" if first == "elegant_mj" else first
+    other = "gymnasium" if first == "elegant_mj.env" else "elegant_mj.env"
+    code = ("import sys; import elegant_mj; alone = 'gymnasium' in sys.modules; "
+            f"import {first}, {other}; import gymnasium; "
+            "hooks = [f for f in sys.meta_path if type(f).__module__.startswith('elegant_mj')]; "
+            "print(alone, not hooks, 'elegant_mj/Stepping-v0' in gymnasium.registry, "
+            "'elegant_mj.env.gym_env' in sys.modules)")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
-    alone, registered = r.stdout.split()
-    assert registered == "True"
-    assert alone == ("False" if first == "elegant_mj" else "True")
+    assert r.stdout.split() == ["False", "True", "True", "False"]
+
+
+def test_make_with_the_module_prefix():
+    """`gymnasium.make("elegant_mj.env:...")` imports the registering package itself."""
+    import subprocess
+    import sys
+
+    code = ("import gymnasium; e = gymnasium.make('elegant_mj.env:elegant_mj/Stepping-v0'); "
+            "print(type(e.unwrapped).__name__)")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.split()[-1] == "SteppingEnv"
 
 
 # ---- the Python API as Gymnasium users expect (issue 23) ----------------------------------------

@@ -19,14 +19,14 @@ STUDY_ENV = "ELEGANT_MJ_STUDY_SIZES"
 @pytest.fixture
 def nothing_runs(monkeypatch):
     """Any simulation, calibration or compilation fails the test."""
-    from elegant_mj.sim import calibration, warm_up
+    from elegant_mj.sim import calibration, world
     from elegant_mj.sim.trial import TrialRunner
 
     def ran(*a, **k):
         raise AssertionError("something ran before the sizes were checked")
 
     monkeypatch.setattr(TrialRunner, "run", ran)
-    monkeypatch.setattr(warm_up, "prepare_loop", ran)
+    monkeypatch.setattr(world, "prepare_loop", ran)
     monkeypatch.setattr(calibration, "calibrate", ran)
 
 

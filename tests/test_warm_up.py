@@ -17,9 +17,10 @@ from elegant_mj.config import Config
 from elegant_mj.sim.calibration import Calibration, params_for
 from elegant_mj.sim.trial import TrialRunner, d0_for_trial
 from elegant_mj.sim import warm_up as W
+from elegant_mj.sim.world import prepare_loop
 cfg = Config()
 cached = W.loop_cached()
-W.prepare_loop(cfg)
+prepare_loop(cfg)
 fn, sig = W.CONTROLLER
 stats = fn.stats
 cal = Calibration(**json.loads(sys.argv[1]))

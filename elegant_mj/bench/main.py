@@ -29,6 +29,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
+from elegant_mj.bench.studies_bench import STUDIES
 from elegant_mj.config import Config
 from elegant_mj.sim.calibration import calibrate, params_for
 from elegant_mj.sim.native import MJ_STEP
@@ -185,10 +186,39 @@ def _extra_paths(cfg: Config, cal: Any, trials: int) -> dict[str, Any]:
     return paths
 
 
+def summary(res: dict[str, Any]) -> dict[str, Any]:
+    """Each figure of `bench --all` beside its goal (issue 22): logging at most 0.10 of the
+    closed loop's time, the quick reproduction at >= 0.85 of its physics-limited time warm and
+    >= 0.75 cold, each study's --quick at >= 0.7."""
+    t, r, s = res["throughput"], res["reproduce"], res["studies"]
+    rows = {"logging_overhead_fraction": (t["logging_overhead_fraction"], "<=", 0.10),
+            "logging_cpu_overhead_fraction": (t["logging_cpu_overhead_fraction"], "<=", 0.10),
+            "reproduce_quick_warm_ratio": (r["warm"]["ratio"], ">=", 0.85),
+            "reproduce_quick_cold_ratio": (r["cold"]["ratio"], ">=", 0.75)}
+    for name in STUDIES:
+        if name in s:
+            rows[f"study_{name}_quick_ratio"] = (s[name]["ratio"], ">=", 0.7)
+    return {k: {"value": v, "goal": f"{op} {g}", "met": v <= g if op == "<=" else v >= g}
+            for k, (v, op, g) in rows.items()}
+
+
 def main_bench(cfg: Config, repeats: int, trials: int, reproduce: bool = False,
                soak_trials: int | None = None, workers: int | None = None,
-               scaling: bool = False, kinematic: bool = False) -> None:
-    if kinematic:
+               scaling: bool = False, kinematic: bool = False, studies: bool = False,
+               everything: bool = False) -> None:
+    if everything:
+        from elegant_mj.bench.reproduce_bench import bench_reproduce
+        from elegant_mj.bench.studies_bench import bench_studies
+
+        res = {"throughput": run_bench(cfg, repeats=repeats, trials=trials),
+               "reproduce": bench_reproduce(cfg, workers=workers),
+               "studies": bench_studies(cfg, workers=workers)}
+        res["summary"] = summary(res)
+    elif studies:
+        from elegant_mj.bench.studies_bench import bench_studies
+
+        res = bench_studies(cfg, workers=workers)
+    elif kinematic:
         from elegant_mj.bench.kinematic_bench import bench_kinematic
 
         res = bench_kinematic(cfg, workers=workers, trials=trials)

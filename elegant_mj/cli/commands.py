@@ -63,6 +63,14 @@ def _address(args: argparse.Namespace) -> str | None:
     return a
 
 
+def _prepare(cfg: Config) -> None:
+    """The compiled loop of `cfg`'s world, loaded or compiled once for this process (signals
+    held; on two cores when the cache is cold) before the command runs trials."""
+    from elegant_mj.sim.world import prepare_loop
+
+    prepare_loop(cfg)
+
+
 def _cmd_learn(args: argparse.Namespace) -> None:
     if args.resume and args.weights:
         raise ResumeError("--resume continues the run's own weights; it cannot start from "
@@ -88,6 +96,7 @@ def _learn(args: argparse.Namespace, out: Path) -> None:
         if done or (out / "checkpoint.npz").exists():
             raise ResumeError(f"{out} already holds a run ({done} trials); continue it with "
                               f"--resume, or choose another --out")
+    _prepare(cfg)
     hook = None
     if cfg.log.mcap:
         from elegant_mj.logs.run_logger import run_logger
@@ -111,6 +120,7 @@ def _cmd_experiment(args: argparse.Namespace) -> None:
         cfg = _resolve(args, _resume_base(args, out), **{"run.trials": args.trials})
         if args.mcap:
             cfg.log.mcap = True
+        _prepare(cfg)
         registry.run_experiment(args.name, cfg, out, seeds=args.seeds, workers=workers,
                                 resume=args.resume, mcap=args.mcap, backend=args.backend,
                                 address=address)
@@ -181,9 +191,12 @@ def _cmd_bench(args: argparse.Namespace) -> None:
             raise ConfigError(f"{flag} must be at least 1, got {n}")
     if args.soak and args.soak_trials < 10:
         raise ConfigError(f"--soak-trials must be at least 10, got {args.soak_trials}")
-    main_bench(_resolve(args), repeats=args.repeats, trials=args.trials,
+    cfg = _resolve(args)
+    _prepare(cfg)
+    main_bench(cfg, repeats=args.repeats, trials=args.trials,
                reproduce=args.reproduce, soak_trials=args.soak_trials if args.soak else None,
-               workers=args.workers, scaling=args.scaling, kinematic=args.kinematic)
+               workers=args.workers, scaling=args.scaling, kinematic=args.kinematic,
+               studies=args.studies, everything=args.all)
 
 
 def _cmd_rollout(args: argparse.Namespace) -> None:

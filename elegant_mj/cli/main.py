@@ -31,7 +31,7 @@ def _run(argv: list[str] | None) -> Any:
         args = build_parser().parse_args(argv)
     except SystemExit as exc:  # argparse: --help, or a one-line usage error
         return int(exc.code or 0) if not isinstance(exc.code, str) else 2
-    check_environment(args.command)
+    check_environment(args.command)  # and MUJOCO_GL chosen, before anything imports dm_control
     _quiet_mujoco_warnings()
     COMMANDS[args.command](args)
     return 0

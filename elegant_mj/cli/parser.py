@@ -167,6 +167,11 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--kinematic", action="store_true",
                    help="the kinematic world: trials per second against the physical one, and "
                         "`reproduce --quick/--full --world kinematic` against 5 s and 60 s")
+    g.add_argument("--studies", action="store_true",
+                   help="time each study's --quick against its physics-limited time")
+    g.add_argument("--all", action="store_true",
+                   help="throughput, --reproduce and --studies in one run, with a summary of "
+                        "each figure against its goal")
     p.add_argument("--soak-trials", type=_int, default=10_000, metavar="N",
                    help="trials of the --soak run (default 10000; memory is compared after 1000)")
     p.add_argument("--workers", type=_int,

@@ -1,7 +1,7 @@
 """The stepping task in the BLN's own action space: `elegant_mj/SteppingBL-v0`.
 
     import gymnasium as gym
-    import elegant_mj  # registers the id
+    import elegant_mj.env  # registers the id
     env = gym.make("elegant_mj/SteppingBL-v0", obstacle_scale=1.2)
 
 The built-in controller runs as in the batch runner (CPG, lift reflex, paw-placement response;

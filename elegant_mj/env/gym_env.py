@@ -1,7 +1,7 @@
 """The elegant-stepping task as a native Gymnasium environment: `elegant_mj/Stepping-v0`.
 
     import gymnasium as gym
-    import elegant_mj  # registers the id
+    import elegant_mj.env  # registers the id
     env = gym.make("elegant_mj/Stepping-v0", obstacle_scale=1.2)
 
 The same episode as the dm_control task (`episode.Episode`: the batch loop's monitor, the

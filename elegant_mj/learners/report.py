@@ -80,11 +80,9 @@ def summarise(results: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
 def write_figure(results: Sequence[dict[str, Any]], cfg: Config, path: Path) -> None:
     """Windowed error rate against trials: per learner the median over seeds and the band
     from the lowest to the highest seed."""
-    import matplotlib
+    from elegant_mj.experiments.figures import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     window = cfg.compare.window
     fig, ax = plt.subplots(figsize=(8, 4.5))
     for learner in dict.fromkeys(r["learner"] for r in results):

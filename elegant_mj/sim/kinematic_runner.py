@@ -10,14 +10,12 @@ range) and the trial's timeout, so that calibration and courses use it unchanged
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 
 from elegant_mj.config import Config
 from elegant_mj.controllers import StepperParams
 from elegant_mj.errors import SimulationError
-from elegant_mj.files import signals_held
 from elegant_mj.sim import course as C
 from elegant_mj.sim import kinematic as KW
 from elegant_mj.sim.cancel import between_trials
@@ -25,29 +23,10 @@ from elegant_mj.sim.course import Course
 from elegant_mj.sim.literals import world_config
 from elegant_mj.sim.model import Obstacle
 from elegant_mj.sim.trial import RunnerCore, TrialResult
+from elegant_mj.sim.warm_up import run_loop
 
 HIP_HEIGHT_U = 6.0
 """A, the paper's distance from foot to hip (Appendix), u."""
-
-_READY = False
-
-
-def prepare_kinematic_loop(cfg: Config) -> float:
-    """Load or compile the kinematic loop once per process, signals held (see `warm_up`)."""
-    global _READY
-    if _READY or KW.run_kinematic_trial.signatures:
-        _READY = True
-        return 0.0
-    t = time.perf_counter()
-    _READY = True  # the one-step trial below builds a runner, which calls this again
-    from elegant_mj.sim.params import stepper_params
-
-    with signals_held():
-        runner = KinematicRunner(cfg, stepper_params(cfg, 1.0, 1.0, 1.0, 1.0, 0.0,
-                                                     learn=False))
-        runner.run(cfg.trial.d0_min, max_steps=1)
-    return time.perf_counter() - t
-
 
 class KinematicGround:
     """The obstacles of the kinematic world, in the physical model's belt frame (m)."""
@@ -113,7 +92,6 @@ class KinematicRunner(RunnerCore):
         if params.dt != cfg.world.timestep:
             raise ValueError(f"the controller steps {params.dt} s but the kinematic world "
                              f"{cfg.world.timestep} s (build params with params_for)")
-        prepare_kinematic_loop(cfg)
         self.course_mode = cfg.course.enabled and obstacles is None
         if self.course_mode:
             timeout_cycles = math.ceil(C.max_timeout_s(cfg, params.stride_m)
@@ -144,10 +122,10 @@ class KinematicRunner(RunnerCore):
         wp = world_params(self.cfg, g.stride_m, g.timeout_s)
         KW.world_reset(self.ws, wp, g.obs, g.start_belt_x(d0))
         st.reset()
-        _steps, n_cycles, n_frames, n_ff, n_rf, end = KW.run_kinematic_trial(
-            wp, self.ws, g.obs, st.p, st.s, st.stm, st.act_trace, st.w, st.noise,
-            self._footfalls, self._reflexes, self._cycles, self._frames, self.log_every,
-            limit if max_steps is None else max_steps, int(extra_steps))
+        _steps, n_cycles, n_frames, n_ff, n_rf, end = run_loop(
+            KW.run_kinematic_trial, wp, self.ws, g.obs, st.p, st.s, st.stm, st.act_trace, st.w,
+            st.noise, self._footfalls, self._reflexes, self._cycles, self._frames,
+            self.log_every, limit if max_steps is None else max_steps, int(extra_steps))
         code = int(self.ws[KW.WS_OUTCOME])
         if code < 0 or not np.all(np.isfinite(st.w)):
             raise SimulationError(f"the kinematic world diverged (non-finite state) at "

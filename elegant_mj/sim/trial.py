@@ -19,7 +19,7 @@ from elegant_mj.sim.course import Course
 from elegant_mj.sim.model import Obstacle
 from elegant_mj.sim.native import MJ_STEP
 from elegant_mj.sim.physics import LegPhysics
-from elegant_mj.sim.warm_up import prepare_loop
+from elegant_mj.sim.warm_up import run_loop
 
 
 @dataclass
@@ -127,7 +127,6 @@ class TrialRunner(RunnerCore):
 
     def __init__(self, cfg: Config, params: StepperParams, obstacles: list[Obstacle] | None = None,
                  weights: np.ndarray | None = None, seed: int = 0, log_every: int = 0) -> None:
-        prepare_loop(cfg)  # once per process: signals held, on two cores when the cache is cold
         self.course_mode = cfg.course.enabled and obstacles is None
         """Each trial runs a course drawn from (seed, trial) (`course.enabled`)."""
         if self.course_mode:
@@ -164,11 +163,11 @@ class TrialRunner(RunnerCore):
         st.reset()
         d = ph.data.ptr
         m = ph.model.ptr
-        _steps, n_cycles, n_frames, n_ff, n_rf, end = K.run_trial(
-            MJ_STEP, m._address, d._address, d.sensordata, d.ctrl, d.act_dot, d.qpos, d.qvel, d.act,
-            ph.idx, ph.tp, self._ts, st.p, st.s, st.stm, st.act_trace, st.w, st.noise,
-            self._footfalls, self._reflexes, self._cycles, self._frames, self.log_every,
-            limit if max_steps is None else max_steps, ph.muscle_id, ph.belt_id,
+        _steps, n_cycles, n_frames, n_ff, n_rf, end = run_loop(
+            K.run_trial, MJ_STEP, m._address, d._address, d.sensordata, d.ctrl, d.act_dot,
+            d.qpos, d.qvel, d.act, ph.idx, ph.tp, self._ts, st.p, st.s, st.stm, st.act_trace,
+            st.w, st.noise, self._footfalls, self._reflexes, self._cycles, self._frames,
+            self.log_every, limit if max_steps is None else max_steps, ph.muscle_id, ph.belt_id,
             ph.knee_qpos, int(extra_steps))
         bad = ph.diverged()
         code = int(self._ts[S.TS_OUTCOME])

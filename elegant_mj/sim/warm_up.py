@@ -1,10 +1,16 @@
-"""The compiled closed loop, made ready in this process before anything runs it (every
-`TrialRunner` calls `prepare_loop`; `reproduce` calls it itself before forking its workers).
+"""A compiled trial loop's first call in a process (`run_loop`), which loads or compiles it.
 
-With a warm numba cache this only loads it (about 0.4 s). On a cold one, numba compiles
-`run_trial` and every jitted function it calls one after another, on one core, for about
-3.5 s: the controller (`controller_step` and its callees) is 40 % of that. Each callee is a
-function cached on its own, so a forked child compiles the controller into the disk cache
+Both runners call their loop through `run_loop` (`kernel.run_trial`, the kinematic world's
+`run_kinematic_trial`), so a runner used from the Python API (a notebook's `TrialRunner`, an
+environment's calibration, a learner) prepares its loop at its first trial, once per process.
+The command line, `reproduce`/`study` before they fork their workers, and each pool worker
+prepare it up front instead (`sim.world.prepare_loop`: one step of a placeholder trial), so that
+their own trials never pay for it. A forked worker inherits the compiled loop.
+
+With a warm numba cache the first call only loads the loop (about 0.4 s). On a cold one, numba
+compiles `run_trial` and every jitted function it calls one after another, on one core, for
+about 3.5 s: the controller (`controller_step` and its callees) is 40 % of that. Each callee is
+a function cached on its own, so a forked child compiles the controller into the disk cache
 while this process compiles the sensing functions, and `run_trial` then loads the controller
 from the cache instead of compiling it. The code is the same either way; a test checks that
 the child's compile is the one used, and the trials do not depend on which process compiled.
@@ -14,21 +20,16 @@ from __future__ import annotations
 
 import os
 import threading
-import time
+from typing import Any
 
 import numpy as np
 from numba import typeof, types
 
-from elegant_mj.config import Config
 from elegant_mj.controllers import _jit
-from elegant_mj.controllers import layout as L
 from elegant_mj.controllers.stepper import controller_reset, controller_step
 from elegant_mj.files import signals_held
 from elegant_mj.sim import kernel as K
 from elegant_mj.sim import sensing as S
-
-_READY = False
-_BUSY = False
 
 _F1 = typeof(np.zeros(1))
 _I1 = typeof(np.zeros(1, dtype=np.int64))
@@ -53,57 +54,43 @@ def loop_cached() -> bool:
     return root.is_dir() and any(root.rglob("kernel.run_trial-*.nbi"))
 
 
-def prepare_loop(cfg: Config) -> float:
-    """Load or compile the closed loop here, once per process; returns the seconds it took.
+def is_ready(loop: Any) -> bool:
+    """Whether this process holds `loop` compiled (loaded, compiled, or inherited by a fork)."""
+    return bool(loop.signatures)
 
-    The controller is compiled in a forked child only when that is safe and useful: the cache
-    is cold, there is a second core, and this process runs no other thread (a fork copies only
-    the calling thread, so locks held by others would stay locked in the child)."""
-    global _READY, _BUSY
-    if cfg.world.kind == "kinematic":
-        from elegant_mj.sim.kinematic_runner import prepare_kinematic_loop
 
-        return prepare_kinematic_loop(cfg)
-    if _READY or _BUSY or K.run_trial.signatures:  # ready, getting ready, or inherited
-        _READY = _READY or bool(K.run_trial.signatures)
-        return 0.0
-    _BUSY = True  # the one-step trial below builds a TrialRunner, which calls this again
-    t = time.perf_counter()
-    # A signal is held until the compile is done (seconds at most): raised inside numba, it
-    # lands in one of LLVM's ctypes callbacks, which swallow it with a traceback and leave the
-    # half-compiled function broken ("no compiled object yet"), instead of one clean line.
+def run_loop(loop: Any, *args: Any) -> Any:
+    """`loop(*args)`. Its first call in this process loads or compiles it (see above).
+
+    A signal is held until that call returns (the compile takes seconds at most): raised inside
+    numba, it lands in one of LLVM's ctypes callbacks, which swallow it with a traceback and
+    leave the half-compiled function broken ("no compiled object yet"), instead of one clean
+    line. The controller is compiled in a forked child only when that is safe and useful: the
+    physical loop, a cold cache, a second core, and no other thread in this process (a fork
+    copies only the calling thread, so locks held by others would stay locked in the child)."""
+    if loop.signatures:
+        return loop(*args)
     with signals_held():
-        if (not loop_cached() and (os.cpu_count() or 1) > 1 and hasattr(os, "fork")
-                and threading.active_count() == 1):
-            pid = os.fork()
-            if pid == 0:  # the child: compile into the cache, then leave without clean-up
-                code = 1
-                try:
-                    fn, sig = CONTROLLER
-                    fn.compile(sig)
-                    code = 0
-                finally:
-                    os._exit(code)
-            try:
-                for fn, sig in SENSING:
-                    fn.compile(sig)
-            finally:
-                os.waitpid(pid, 0)
+        if (loop is K.run_trial and not loop_cached() and (os.cpu_count() or 1) > 1
+                and hasattr(os, "fork") and threading.active_count() == 1):
+            _compile_controller_beside()
+        return loop(*args)
+
+
+def _compile_controller_beside() -> None:
+    """The controller compiled into the cache by a forked child while this process compiles
+    the sensing functions; `run_trial`'s compile then loads both."""
+    pid = os.fork()
+    if pid == 0:  # the child: compile into the cache, then leave without clean-up
+        code = 1
         try:
-            _run_one_step(cfg)
+            fn, sig = CONTROLLER
+            fn.compile(sig)
+            code = 0
         finally:
-            _BUSY = False
-    _READY = True
-    return time.perf_counter() - t
-
-
-def _run_one_step(cfg: Config) -> None:
-    """Compile (or load) `run_trial` by running one step of a trial, with placeholder
-    amplitudes: only the argument types matter here."""
-    from elegant_mj.sim.params import stepper_params
-    from elegant_mj.sim.trial import TrialRunner
-
-    params = stepper_params(cfg, 1.0, 1.0, 1.0, 1.0, 0.0, learn=False)
-    runner = TrialRunner(cfg, params)
-    runner.run(cfg.trial.d0_min, max_steps=1)
-    assert runner.stepper.s[L.S_STEP] == 1.0
+            os._exit(code)
+    try:
+        for fn, sig in SENSING:
+            fn.compile(sig)
+    finally:
+        os.waitpid(pid, 0)

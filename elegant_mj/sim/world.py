@@ -54,3 +54,23 @@ def make_runner(cfg: Config, params: Any, obstacles: list[Any] | None = None,
 
     return TrialRunner(cfg, params, obstacles=obstacles, weights=weights, seed=seed,
                        log_every=log_every)
+
+
+def prepare_loop(cfg: Config) -> float:
+    """Load or compile the compiled loop of `cfg`'s world here, once per process (by running
+    one step of a placeholder trial: only the argument types matter); the seconds it took, 0.0
+    if the loop was ready (prepared, or inherited from a parent process). Runners prepare it
+    at their first trial anyway (`warm_up.run_loop`); the command line and the pool's workers
+    call this first so that no trial of theirs pays for it."""
+    import time
+
+    from elegant_mj.sim import kernel, kinematic
+    from elegant_mj.sim.params import stepper_params
+    from elegant_mj.sim.warm_up import is_ready
+
+    if is_ready(kinematic.run_kinematic_trial if is_kinematic(cfg) else kernel.run_trial):
+        return 0.0
+    t = time.perf_counter()
+    params = stepper_params(cfg, 1.0, 1.0, 1.0, 1.0, 0.0, learn=False)
+    make_runner(cfg, params).run(cfg.trial.d0_min, max_steps=1)
+    return time.perf_counter() - t

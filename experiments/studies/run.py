@@ -70,7 +70,7 @@ def run_study(name: str, cfg: Config, out: Path, full: bool = False, workers: in
         check_same_run(cfg, out, done=None, what="study")
     U.save_config(cfg, out)
     from elegant_mj.sim.calibration import calibrate
-    from elegant_mj.sim.warm_up import prepare_loop
+    from elegant_mj.sim.world import prepare_loop
 
     prepare_loop(cfg)  # forked workers inherit the compiled loop
     calibrate(cfg)  # once, before the workers, so that they share the cached calibration
