@@ -101,7 +101,9 @@ def run_search(cfg: Config, out: Path, results: dict[str, Any], sz: dict[str, An
                      "search_tally": R.tally([c["verdict"] for c in best["claims"]])},
             "final": {"dir": str(fdir.relative_to(out)), "preset": final["preset"],
                       "seeds_from": final_cfg.run.seed,
-                      "tally": R.tally([c["verdict"] for c in final["claims"]]),
+                      # the paper's claims only, as every tally: the set-up checks are apart
+                      "tally": R.tally([c["verdict"] for c in final["claims"]
+                                        if not c.get("setup", False)]),
                       "claims": [{"section": c["section"], "claim": c["claim"],
                                   "verdict": c["verdict"], "measured": c["measured"]}
                                  for c in final["claims"] if not c.get("setup", False)]},

@@ -155,6 +155,8 @@ def test_the_search_grades_its_best_on_other_seeds(swept, tmp_path):
         "results.json").read_text())
     assert [c["verdict"] for c in final["claims"] if not c.get("setup")] == \
         [c["verdict"] for c in s["final"]["claims"]]
+    counted = sum(int(x.split()[0]) for x in s["final"]["tally"].split(";")[0].split(", "))
+    assert counted == len(s["final"]["claims"])  # the set-up checks are not in the tally
     unit = json.loads(next((out / s["final"]["dir"]).glob("exp1*/seed-000/unit.json"))
                       .read_text())
     assert unit["config"]["run"]["seed"] == 0  # reproduce's seeds; the search's are 1000..
