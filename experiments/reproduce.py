@@ -75,24 +75,31 @@ def reproduce(cfg: Config, out: Path, full: bool = False, workers: int | None = 
         for key, c in worlds:
             if (out / C.DIRS[key]).exists():
                 check_resume(c, out / C.DIRS[key], sz)
-    run = {"sz": sz, "full": full, "workers": workers, "backend": backend,
-           "address": address, "resume": resume, "progress": progress}
-    others, walls = [], {}
-    for key, c in worlds:  # the cheap kinematic columns first
-        r, t = _world(c, out / C.DIRS[key], label=key, **run)
-        others.append((key, c, r))
-        walls[key] = t["wall_s"]
-    results, timing = _world(cfg, out, label="physical", write=not worlds, **run)
-    if worlds:
-        results.update(C.combine(results, cfg, others))
-        _write(results, out)
-    walls["physical"] = timing["wall_s"]
+    worlds.append(("physical", cfg))
+    run = {"workers": workers, "backend": backend, "address": address, "progress": progress}
+    dirs = {key: out / C.DIRS[key] for key, _ in worlds[:-1]} | {"physical": out}
+    plans = [(key, plan_world(c, dirs[key], sz)) for key, c in worlds]
+    batch = _batch([p for _, p in plans], resume=resume, **run)
+    graded, analysis = {}, {}
+    for key, plan in plans:
+        t = time.perf_counter()
+        graded[key], _ = grade_world(plan, full=full, label=key, **run)
+        analysis[key] = round(time.perf_counter() - t, 2)
+        if key != "physical":  # a kinematic column: a whole reproduction of its own
+            _write(graded[key], plan.out)
+            _write_timing(plan, batch, analysis[key])
+    results = graded["physical"]
+    if len(worlds) > 1:
+        results.update(C.combine(results, cfg, [(k, c, graded[k]) for k, c in worlds[:-1]]))
+    _write(results, out)
     wall = time.perf_counter() - t0
     write_text_atomic(out / "timing.json", json.dumps(
-        {**timing, "wall_s": round(wall, 2), "columns_wall_s": walls}, indent=2) + "\n")
+        {**batch, "wall_s": round(wall, 2), "analysis_s": analysis,
+         "calibration_s": round(sum(p.calibration_s for _, p in plans), 3),
+         "warm_up_s": round(sum(p.warm_up_s for _, p in plans), 3)}, indent=2) + "\n")
     if progress:
-        print(f"reproduce: {timing['runs']} learning runs ({timing['run_now']} run now) in "
-              f"{len(worlds) + 1} world(s), {wall:.0f} s; report in {out / 'REPORT.md'}")
+        print(f"reproduce: {batch['runs']} learning runs ({batch['run_now']} run now) in "
+              f"{len(worlds)} world(s), {wall:.0f} s; report in {out / 'REPORT.md'}")
     return results
 
 
@@ -108,40 +115,35 @@ def _write(results: dict[str, Any], out: Path) -> None:
     write_text_atomic(out / "REPORT.html", R.to_html(blocks, "elegant_mj reproduction report"))
 
 
-def _world(cfg: Config, out: Path, *, sz: dict[str, Any], full: bool, workers: int | None,
-           backend: str, address: str | None, resume: bool, progress: bool, label: str,
-           write: bool = True) -> tuple[dict[str, Any], dict[str, Any]]:
-    """The three experiments of one world into `out`: every learning run in one batch, then
-    the analyses; its results (claims graded) and timing. With `write`, also its
-    results.json and report."""
+def _batch(plans: list[WorldPlan], *, resume: bool, workers: int | None, backend: str,
+           address: str | None, progress: bool) -> dict[str, Any]:
+    """Every learning run of every world's plan in one batch (one pool, the longest first,
+    the kinematic world's short runs filling the last gaps); the batch's timing."""
     from elegant_mj.experiments.batch import run_units
     from elegant_mj.experiments.units import is_finished
 
-    t0 = time.perf_counter()
-    plan = plan_world(cfg, out, sz)
-    t_warm, t_cal = plan.warm_up_s, plan.calibration_s
-    specs = plan.specs
+    specs = [s for p in plans for s in p.specs]
     n_todo = sum(1 for u in specs if not (resume and is_finished(u)))
     timings: list[dict[str, Any]] = []
     batch_start = time.time()
-    where = "" if label == "physical" else f" ({label})"
     run_units(by_cost(specs), workers=workers, resume=resume, backend=backend,
-              address=address, desc=f"reproduce{where}: learning runs", progress=progress,
+              address=address, desc="reproduce: learning runs", progress=progress,
               timings=timings)
     batch_end = time.time()
-    t_units = time.perf_counter() - t0
-    results, _ = grade_world(plan, full=full, workers=workers, backend=backend,
-                             address=address, progress=progress, label=label)
-    if write:
-        _write(results, out)
-    timing = {"wall_s": round(time.perf_counter() - t0, 2), "learning_runs_s": round(t_units, 2),
-              "backend": backend, "workers": workers, "resumed": resume,
-              "calibration_s": round(t_cal, 3), "warm_up_s": round(t_warm, 3),
-              "batch_start": batch_start, "batch_end": batch_end, "units": timings,
-              "runs": len(specs), "run_now": n_todo}
-    if write:
-        write_text_atomic(out / "timing.json", json.dumps(timing, indent=2) + "\n")
-    return results, timing
+    return {"backend": backend, "workers": workers, "resumed": resume,
+            "batch_start": batch_start, "batch_end": batch_end,
+            "learning_runs_s": round(batch_end - batch_start, 2), "units": timings,
+            "runs": len(specs), "run_now": n_todo}
+
+
+def _write_timing(plan: WorldPlan, batch: dict[str, Any], analysis_s: float) -> None:
+    """A world's own timing.json: its units of the shared batch, its planning and analysis."""
+    dirs = {s["dir"] for s in plan.specs}
+    units = [u for u in batch["units"] if u.get("dir") in dirs]
+    write_text_atomic(plan.out / "timing.json", json.dumps(
+        {**batch, "units": units, "runs": len(plan.specs), "analysis_s": analysis_s,
+         "calibration_s": round(plan.calibration_s, 3), "warm_up_s": round(plan.warm_up_s, 3),
+         "shared_batch": True}, indent=2) + "\n")
 
 
 @dataclass
@@ -228,7 +230,14 @@ def grade_world(plan: WorldPlan, *, full: bool, workers: int | None, backend: st
             save_toml(c, d / "config.toml")
         # Experiments 2 and 3 (tables, bootstraps, figures) and then each seed's replays run
         # in two forked processes while this one draws Experiment 1's figures: seconds of
-        # serial work that would otherwise leave the other core idle.
+        # serial work that would otherwise leave the other core idle. What they all import
+        # (the claims report with scipy.stats, pyplot) is imported here first, once, so that
+        # the forks inherit it instead of each importing it again.
+        from elegant_mj.experiments import report  # noqa: F401
+        from elegant_mj.experiments.figures import pyplot
+
+        if figures:
+            pyplot()
         with analysis_pool(workers) as ex:
             f2 = ex.submit(E2.analyse, c2, d2, p2, figures)
             f3 = ex.submit(E3.analyse, c3, d3, p3, figures)
@@ -257,8 +266,15 @@ def grade_world(plan: WorldPlan, *, full: bool, workers: int | None, backend: st
     return results, claims
 
 
-def unit_cost(u: dict[str, Any]) -> int:
-    """A unit's trials: training, recording and frozen tests."""
+KINEMATIC_TRIAL_COST = 1 / 80
+"""A kinematic trial's cost in physical trials (`bench --kinematic`: 86.9x as many trials per
+second, at load 28-30), for ordering a batch that holds both worlds' runs."""
+
+
+def unit_cost(u: dict[str, Any]) -> float:
+    """A unit's trials (training, recording and frozen tests), in physical trials."""
     frozen = u.get("frozen")
     tests = int(frozen["trials"]) * (len(u.get("snapshots", [])) + 1) if frozen else 0
-    return int(u["config"]["run"]["trials"]) + int(u["post_trials"]) + tests
+    trials = int(u["config"]["run"]["trials"]) + int(u["post_trials"]) + tests
+    kinematic = u["config"].get("world", {}).get("kind") == "kinematic"
+    return trials * KINEMATIC_TRIAL_COST if kinematic else float(trials)

@@ -197,7 +197,7 @@ def run_unit(spec: dict[str, Any]) -> dict[str, Any]:
     post_steps = sum(int(r["physics_steps"]) for r in records)
     result["timing"] = {"start": t_start, "end": time.time(), "pid": os.getpid(),
                         "host": socket.gethostname(), "calibration_s": round(t_cal, 4),
-                        "compile_s": round(t_ready, 4),
+                        "compile_s": round(t_ready, 4), "world": cfg.world.kind, "dir": spec["dir"],
                         "physics_steps": int(summary.physics_steps) + post_steps}
     return result
 

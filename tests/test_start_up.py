@@ -113,24 +113,3 @@ def test_the_pools_workers_prepare_the_loop_of_each_world_of_their_batch():
     assert pool._worlds([kinematic, kinematic]) == ("kinematic",)
     assert pool._worlds([{"config": {}}, kinematic]) == ("kinematic", "physical")
     assert pool._worlds([{"cfg": Config()}]) == pool._worlds([]) == ("physical",)
-
-
-def test_bench_summary_sets_each_figure_against_its_goal(tmp_path):
-    import json
-
-    from elegant_mj.bench.main import summary
-    from elegant_mj.bench.studies_bench import learning_steps
-
-    run = tmp_path / "runs" / "a"
-    run.mkdir(parents=True)
-    (run / "trials.jsonl").write_text("".join(json.dumps({"trial": k, "physics_steps": 100 * k})
-                                              + "\n" for k in (1, 2, 3)))
-    assert learning_steps(tmp_path / "runs") == 600
-    res = {"throughput": {"logging_overhead_fraction": 0.11, "logging_cpu_overhead_fraction": 0.05},
-           "reproduce": {"warm": {"ratio": 0.86}, "cold": {"ratio": 0.7}},
-           "studies": {"gating": {"ratio": 0.7}, "noise": {"ratio": 0.69}}}
-    s = summary(res)
-    assert {k: v["met"] for k, v in s.items()} == {
-        "logging_overhead_fraction": False, "logging_cpu_overhead_fraction": True,
-        "reproduce_quick_warm_ratio": True, "reproduce_quick_cold_ratio": False,
-        "study_gating_quick_ratio": True, "study_noise_quick_ratio": False}

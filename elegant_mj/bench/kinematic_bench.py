@@ -77,7 +77,7 @@ def _timed_reproduction(out: Path, cache: Path, workers: int, preset: str) -> di
             "cpu_s_per_core": round(cpu / workers, 2),
             "in_process_s": timing["wall_s"], "warm_up_s": timing["warm_up_s"],
             "learning_runs_s": timing["learning_runs_s"],
-            "analysis_s": round(timing["wall_s"] - timing["learning_runs_s"], 2),
+            "analysis_s": round(sum(timing["analysis_s"].values()), 2),
             "startup_s": round(wall - timing["wall_s"], 2),
             "load_average_1min": [round(load0, 2), round(os.getloadavg()[0], 2)]}
 

@@ -186,18 +186,26 @@ def _extra_paths(cfg: Config, cal: Any, trials: int) -> dict[str, Any]:
     return paths
 
 
+LOGGING_GOAL = 0.10
+"""Issue 9's and 22's goal: MCAP logging at most this share of the closed loop's time."""
+
+
 def summary(res: dict[str, Any]) -> dict[str, Any]:
     """Each figure of `bench --all` beside its goal (issue 22): logging at most 0.10 of the
     closed loop's time, the quick reproduction at >= 0.85 of its physics-limited time warm and
     >= 0.75 cold, each study's --quick at >= 0.7."""
+    from elegant_mj.bench.reproduce_bench import GOAL_RATIO
+    from elegant_mj.bench.studies_bench import GOAL_RATIO as STUDY_GOAL
+
     t, r, s = res["throughput"], res["reproduce"], res["studies"]
-    rows = {"logging_overhead_fraction": (t["logging_overhead_fraction"], "<=", 0.10),
-            "logging_cpu_overhead_fraction": (t["logging_cpu_overhead_fraction"], "<=", 0.10),
-            "reproduce_quick_warm_ratio": (r["warm"]["ratio"], ">=", 0.85),
-            "reproduce_quick_cold_ratio": (r["cold"]["ratio"], ">=", 0.75)}
+    rows = {"logging_overhead_fraction": (t["logging_overhead_fraction"], "<=", LOGGING_GOAL),
+            "logging_cpu_overhead_fraction": (t["logging_cpu_overhead_fraction"], "<=",
+                                              LOGGING_GOAL),
+            "reproduce_quick_warm_ratio": (r["warm"]["ratio"], ">=", GOAL_RATIO["warm"]),
+            "reproduce_quick_cold_ratio": (r["cold"]["ratio"], ">=", GOAL_RATIO["cold"])}
     for name in STUDIES:
         if name in s:
-            rows[f"study_{name}_quick_ratio"] = (s[name]["ratio"], ">=", 0.7)
+            rows[f"study_{name}_quick_ratio"] = (s[name]["ratio"], ">=", STUDY_GOAL)
     return {k: {"value": v, "goal": f"{op} {g}", "met": v <= g if op == "<=" else v >= g}
             for k, (v, op, g) in rows.items()}
 

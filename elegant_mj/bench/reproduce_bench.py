@@ -4,8 +4,9 @@ Runs `elegant-mj reproduce --quick` twice in fresh processes, first with empty c
 and compilation caches (cold, as on a fresh clone), then again with the caches it left
 (warm), and sets each wall time beside its physics-limited time: the physics steps its
 learning runs simulated x the cost of one bare `mj_step` (on the same model and trajectories,
-measured here) / workers. The rest of the wall time is broken down from the run's
-`timing.json`: start-up, calibration, compiling, idle workers, analysis.
+measured here) / workers, plus the kinematic columns' own limit (`breakdown`). The rest of
+the wall time is broken down from the run's `timing.json`: start-up, planning (calibration,
+loading the loop), idle workers, each world's analysis.
 """
 
 from __future__ import annotations
@@ -49,13 +50,26 @@ def concurrent_bare_step_s(cfg: Config, n: int) -> float:
     return statistics.fmean(costs)
 
 
+def _busy(units: list[dict[str, Any]]) -> float:
+    return sum(u["end"] - u["start"] for u in units)
+
+
 def breakdown(timing: dict[str, Any], wall_s: float, workers: int,
               step_s: float) -> dict[str, Any]:
-    """Where a reproduction's wall time went, from its timing.json."""
+    """Where a reproduction's wall time went, from its timing.json.
+
+    A physical reproduction runs its kinematic columns' learning runs in the same batch. Its
+    physics-limited time is the physical world's (its runs' physics steps x one bare `mj_step`
+    / workers) plus the kinematic world's own limit: the seconds its runs computed / workers,
+    since the kinematic loop, not `mj_step`, is what those runs cost. Everything else is a
+    fixed cost: start-up, planning (calibration, loading the loop), workers idle in the batch,
+    and each world's analysis."""
     units = timing["units"]
-    steps = int(sum(u["physics_steps"] for u in units))
+    physical = [u for u in units if u.get("world", "physical") == "physical"]
+    kinematic = [u for u in units if u.get("world", "physical") != "physical"]
+    steps = int(sum(u["physics_steps"] for u in physical))
     span = timing["batch_end"] - timing["batch_start"]
-    busy = sum(u["end"] - u["start"] for u in units)
+    busy = _busy(units)
     last_end: dict[tuple[str, int], float] = {}
     for u in units:
         k = (u["host"], u["pid"])
@@ -63,21 +77,27 @@ def breakdown(timing: dict[str, Any], wall_s: float, workers: int,
     n_seen = max(len(last_end), 1)
     tail = sum(timing["batch_end"] - e for e in last_end.values()) + \
         (workers - n_seen) * span
-    limited = steps * step_s / workers
+    physical_limit = steps * step_s / workers
+    kinematic_limit = _busy(kinematic) / workers
+    limited = physical_limit + kinematic_limit
+    analysis = timing["analysis_s"]
     return {
         "wall_s": round(wall_s, 2),
         "physics_limited_s": round(limited, 2),
         "ratio": round(limited / wall_s, 3),
+        "physical_limited_s": round(physical_limit, 2),
+        "kinematic_limited_s": round(kinematic_limit, 2),
         "physics_steps": steps,
         "units": len(units),
         "startup_s": round(wall_s - timing["wall_s"], 2),
+        "planning_s": round(timing["wall_s"] - span - sum(analysis.values()), 2),
         "calibration_s": round(timing["calibration_s"]
                                + sum(u["calibration_s"] for u in units), 2),
         "compile_s": round(timing["warm_up_s"] + sum(u["compile_s"] for u in units), 2),
         "learning_runs_s": round(span, 2),
         "idle_worker_s": round(workers * span - busy, 2),
         "tail_idle_worker_s": round(tail, 2),
-        "analysis_s": round(timing["wall_s"] - timing["learning_runs_s"], 2),
+        "analysis_s": analysis,
     }
 
 
@@ -97,6 +117,9 @@ def run_reproduction(out: Path, cache: Path, workers: int, preset: str = "--quic
     return wall, json.loads((out / "timing.json").read_text())
 
 
+GOAL_RATIO = {"warm": 0.85, "cold": 0.75}
+"""Issue 22's goals for the quick reproduction's ratio to its physics-limited time."""
+
 SAMPLES = 3
 """Bare-cost measurements (each about 0.6 s) before and after every run."""
 
@@ -113,7 +136,7 @@ def bench_reproduce(cfg: Config, workers: int | None = None) -> dict[str, Any]:
         return [concurrent_bare_step_s(cfg, n) for _ in range(SAMPLES)]
 
     steps_us = [samples()]
-    res: dict[str, Any] = {"workers": n, "goal_ratio": 0.8}
+    res: dict[str, Any] = {"workers": n, "goal_ratio": GOAL_RATIO}
     with tempfile.TemporaryDirectory(prefix="elegant-mj-bench-") as tmp:
         cache = Path(tmp) / "cache"  # empty: no calibration, no compiled loop
         for name in ("cold", "warm"):

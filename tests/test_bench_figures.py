@@ -1,0 +1,62 @@
+"""`elegant-mj bench`'s figures of issue 22: each set against its goal (`bench --all`), and
+the quick reproduction's physics-limited time with its kinematic columns."""
+
+from __future__ import annotations
+
+import json
+
+
+def test_bench_summary_sets_each_figure_against_its_goal(tmp_path):
+
+    from elegant_mj.bench.main import summary
+    from elegant_mj.bench.studies_bench import learning_steps
+
+    run = tmp_path / "runs" / "a"
+    run.mkdir(parents=True)
+    (run / "trials.jsonl").write_text("".join(json.dumps({"trial": k, "physics_steps": 100 * k})
+                                              + "\n" for k in (1, 2, 3)))
+    assert learning_steps(tmp_path / "runs") == 600
+    res = {"throughput": {"logging_overhead_fraction": 0.11, "logging_cpu_overhead_fraction": 0.05},
+           "reproduce": {"warm": {"ratio": 0.86}, "cold": {"ratio": 0.7}},
+           "studies": {"gating": {"ratio": 0.7}, "noise": {"ratio": 0.69}}}
+    s = summary(res)
+    assert {k: v["met"] for k, v in s.items()} == {
+        "logging_overhead_fraction": False, "logging_cpu_overhead_fraction": True,
+        "reproduce_quick_warm_ratio": True, "reproduce_quick_cold_ratio": False,
+        "study_gating_quick_ratio": True, "study_noise_quick_ratio": False}
+
+
+def _units(start: float, spans: list[float], world: str, steps: int = 0) -> list[dict]:
+    return [{"start": start, "end": start + s, "host": "h", "pid": k % 2, "calibration_s": 0.0,
+             "compile_s": 0.0, "physics_steps": steps, "world": world}
+            for k, s in enumerate(spans)]
+
+
+def test_a_reproductions_limit_adds_the_kinematic_runs_compute():
+    """Physical: 1e6 steps x 10 us / 2 workers = 5 s; the kinematic runs computed 1 + 3 s,
+    which on 2 workers is 2 s of limit; 7 s against 10 s of wall is 0.7."""
+    from elegant_mj.bench.reproduce_bench import breakdown
+
+    timing = {"units": _units(100.0, [5.0, 5.0], "physical", steps=500_000)
+              + _units(105.0, [1.0, 3.0], "kinematic"),
+              "batch_start": 100.0, "batch_end": 108.0, "wall_s": 9.5,
+              "learning_runs_s": 8.0, "calibration_s": 0.0, "warm_up_s": 0.0,
+              "analysis_s": {"kinematic_default": 0.3, "physical": 1.0}}
+    b = breakdown(timing, 10.0, 2, 1e-5)
+    assert (b["physical_limited_s"], b["kinematic_limited_s"]) == (5.0, 2.0)
+    assert (b["physics_limited_s"], b["ratio"]) == (7.0, 0.7)
+    assert (b["startup_s"], b["planning_s"], b["idle_worker_s"]) == (0.5, 0.2, 2.0)
+
+
+def test_one_batch_runs_the_long_physical_runs_first_and_kinematic_ones_last():
+    """A physical reproduction's batch holds every world's runs; a kinematic run of ten times
+    the trials still costs less than a physical one, so it fills the batch's last gaps."""
+    from elegant_mj.experiments.reproduce import by_cost
+
+    def spec(name: str, world: str, trials: int) -> dict:
+        return {"name": name, "post_trials": 0,
+                "config": {"run": {"trials": trials}, "world": {"kind": world}}}
+
+    specs = [spec("k600", "kinematic", 600), spec("p40", "physical", 40),
+             spec("p60", "physical", 60), spec("k60", "kinematic", 60)]
+    assert [s["name"] for s in by_cost(specs)] == ["p60", "p40", "k600", "k60"]
