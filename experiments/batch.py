@@ -11,6 +11,7 @@ from typing import Any
 from elegant_mj.errors import ConfigError
 from elegant_mj.experiments.units import (
     UnitFn,
+    check_finished_files,
     check_unit_files,
     clear_stale,
     is_finished,
@@ -33,8 +34,11 @@ def run_units(specs: list[dict[str, Any]], workers: int | None = None, resume: b
     if backend not in ("process", "dask"):
         raise ConfigError(f"unknown backend {backend!r} (choose process or dask)")
     todo = [s for s in specs if not (resume and is_finished(s))]
-    for s in todo:  # all checked before any unit is cleared or run
-        check_unit_files(s)
+    for s in specs:  # all checked before any unit is cleared or run
+        if s in todo:
+            check_unit_files(s)
+        else:
+            check_finished_files(s)
     for s in todo:
         clear_stale(s, resume)
     todo = with_calibrations(todo)

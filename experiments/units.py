@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from elegant_mj.config import PRESETS, Config, merge_dict, set_value, to_dict, validate
-from elegant_mj.errors import SimulationError
+from elegant_mj.errors import ResumeError, SimulationError
 from elegant_mj.files import remove, save_npy, write_text_atomic
 from elegant_mj.sim.runner import RUN_FILES
 
@@ -245,3 +245,31 @@ def check_unit_files(spec: dict[str, Any]) -> None:
     from elegant_mj.sim.run_files import ALL_FILES, check_run_files
 
     check_run_files(Path(spec["dir"]), (*_RUN_FILES, *ALL_FILES, "log.mcap.prev"))
+
+
+def check_finished_files(spec: dict[str, Any]) -> None:
+    """A finished unit's files that the analyses read must read back: a damaged one (a disk
+    fault, a hand edit) is named in one line before anything runs, not as an internal error
+    in the analysis after every other unit has run. (unit.json itself: a damaged one makes
+    the unit unfinished, so it runs again.)"""
+    import numpy as np
+
+    d = Path(spec["dir"])
+    lines = ["trials.jsonl", *(["post.jsonl"] if spec.get("post_trials") else []),
+             *(frozen_name(t) for t in (frozen_lengths(spec) if spec.get("frozen") else ()))]
+    arrays = ["weights.npy", *(_snapshot(int(t)) for t in spec.get("snapshots", []))]
+    for name in (*lines, *arrays):
+        p = d / name
+        try:
+            if name.endswith(".npy"):
+                a = np.load(p, allow_pickle=False)
+                if a.dtype.kind != "f" or not np.all(np.isfinite(a)):
+                    raise ValueError("not an array of finite numbers")
+            else:
+                for ln in p.read_text().splitlines():
+                    if not isinstance(json.loads(ln), dict):
+                        raise ValueError("a line is not a JSON object")
+        except (OSError, ValueError, EOFError) as exc:
+            why = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
+            raise ResumeError(f"cannot resume: {p} of a finished run is damaged "
+                              f"({why[:120]}); delete {d} to run it again") from None

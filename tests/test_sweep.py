@@ -160,3 +160,25 @@ def test_the_search_grades_its_best_on_other_seeds(swept, tmp_path):
     unit = json.loads(next((out / s["final"]["dir"]).glob("exp1*/seed-000/unit.json"))
                       .read_text())
     assert unit["config"]["run"]["seed"] == 0  # reproduce's seeds; the search's are 1000..
+
+
+@pytest.mark.parametrize("name", [
+    "kinematic/default/exp1_quick_learning/seed-000/trials.jsonl",
+    "kinematic/default/exp1_quick_learning/seed-000/weights.npy",
+    "kinematic/default/exp2_footstep_variance/h0.6-seed-000/post.jsonl",
+    "kinematic/default/exp3_weights_vs_size/s1.4-seed-000/frozen-at-0005.jsonl",
+    "kinematic/default/exp3_weights_vs_size/s0.6-seed-000/weights-at-0005.npy"])
+def test_a_damaged_file_of_a_finished_run_is_named_on_resume(swept, tmp_path, name):
+    # A point whose runs finished but whose grading did not (point.json gone): its runs'
+    # files are read again, and a damaged one was an internal error (JSONDecodeError,
+    # numpy's ValueError) after the other points had run. Now named before anything runs.
+    out = _copy(swept, tmp_path)
+    for p in out.rglob("point.json"):
+        p.unlink()
+    p = out / name
+    p.write_bytes(p.read_bytes()[: p.stat().st_size // 2])
+    with pytest.raises(ResumeError) as e:
+        _run(out, resume=True)
+    msg = str(e.value)
+    assert str(p) in msg and "damaged" in msg and "\n" not in msg
+    assert not list(out.rglob("point.json"))  # nothing graded before the refusal
