@@ -32,6 +32,7 @@ COMMANDS = {
     "compare": ["compare", "--learners", "bln", "--seeds", "1", "--budget-trials", "100000",
                 *LONG],
     "rollout": ["rollout", "--episodes", "100000", *LONG],
+    "sweep": ["sweep", "--world", "kinematic", "--workers", "1", "--quiet"],
 }
 
 
