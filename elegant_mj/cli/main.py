@@ -47,12 +47,9 @@ def entry() -> None:
     garbage collections. numba, scipy and matplotlib leave about a million objects, which
     teardown collected several times over, 0.4 s of every command's wall time; frozen, they
     are left to the operating system. Every file is closed by then (`main` closes its own)."""
-    code = main()
+    code = run_guarded(_run, None, then_ignore=True)  # the command has ended: its code stands
     import gc
-    import signal
 
-    for s in (signal.SIGINT, signal.SIGTERM):  # the command has ended: its code stands
-        signal.signal(s, signal.SIG_IGN)
     gc.freeze()
     sys.exit(code)
 

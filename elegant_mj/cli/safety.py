@@ -88,11 +88,11 @@ class _Signals:
             except ValueError:  # not the main thread (e.g. called from a test's thread)
                 pass
 
-    def restore(self) -> None:
+    def restore(self, ignore: bool) -> None:
         for s, h in self.saved.items():
             # After a signal the process is on its way out with that signal's code: a late
             # second one must not kill it by the default action instead.
-            signal.signal(s, signal.SIG_IGN if self.first is not None else h)
+            signal.signal(s, signal.SIG_IGN if ignore or self.first is not None else h)
 
 
 def os_error_text(exc: OSError) -> str:
@@ -123,8 +123,12 @@ def _signal_behind(exc: BaseException) -> int | None:
     return None
 
 
-def run_guarded(fn: Callable[[Any], int], arg: Any) -> int:
-    """Run `fn(arg)` and map every way it can fail to (one stderr line, exit code)."""
+def run_guarded(fn: Callable[[Any], int], arg: Any, *, then_ignore: bool = False) -> int:
+    """Run `fn(arg)` and map every way it can fail to (one stderr line, exit code).
+
+    `then_ignore`: leave SIGINT/SIGTERM ignored when it returns (the console command, whose
+    code stands once the command has ended), not the handlers it found (the entry module's,
+    which would say "while starting" and exit 130 after a finished command)."""
     sig = _Signals()
     sig.install()
     _said.clear()
@@ -180,4 +184,4 @@ def run_guarded(fn: Callable[[Any], int], arg: Any) -> int:
         say(_interrupt_text(exc.signum))
         return EXIT_CODES[exc.signum]
     finally:
-        sig.restore()
+        sig.restore(then_ignore)

@@ -1,0 +1,136 @@
+"""SIGINT and SIGTERM at any moment of a command's life (issue 23 item 10): a sweep of delays
+from 0 to 2 s after the console command starts, each signal once per delay, each delay a new
+process (`learn`, which imports everything, calibrates, compiles or loads the loop, claims
+its directory and runs trials).
+
+Where the signal lands is read from /proc just before it is sent:
+- the process has a handler for SIGTERM (the entry module's or the command's: Python itself
+  installs one for SIGINT only), or it has mapped `_json` (imported by the command line,
+  never by the package or the entry module, so its import has begun): the entry module has
+  run, and the command must end with 130 / 143 and exactly one line, no traceback;
+- otherwise the interpreter has not yet run the console script's first line of ours (its own
+  start-up, then `site` with the environment's .pth files, e.g. an editable install's
+  finder). No code of the project has run: the signal's default action ends the process
+  (a shell shows 130 / 143), or, for SIGINT once Python has installed its own handler, the
+  KeyboardInterrupt that Python prints. Nothing may be on disk then. How short that window
+  is, the second test bounds: the package and the entry module import nothing else.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+DELAYS = (0.0, 0.001, 0.002, 0.005, 0.01, 0.02, 0.04, 0.07, 0.1, 0.15, 0.2, 0.3, 0.45, 0.6,
+          0.8, 1.0, 1.3, 1.6, 2.0)
+AFTER_CLI = (0.0, 0.01, 0.05, 0.2, 0.5, 1.0)
+"""Delays after the command line's import began (its `_json` mapped)."""
+EXIT = {signal.SIGINT: 130, signal.SIGTERM: 143}
+_SIGTERM_BIT = 1 << (signal.SIGTERM - 1)
+
+
+def _command() -> list[str]:
+    exe = Path(sys.executable).with_name("elegant-mj")
+    return [str(exe)] if exe.exists() else [sys.executable, "-m", "elegant_mj"]
+
+
+def _state(pid: int) -> tuple[bool, bool]:
+    """(a SIGTERM handler is installed, the command line's import has begun)."""
+    try:
+        status = Path(f"/proc/{pid}/status").read_text()
+        maps = Path(f"/proc/{pid}/maps").read_text()
+    except OSError:
+        return False, False
+    caught = next(int(ln.split()[1], 16) for ln in status.splitlines()
+                  if ln.startswith("SigCgt:"))
+    return bool(caught & _SIGTERM_BIT), "/_json." in maps
+
+
+def _one(sig: signal.Signals, delay: float, tmp: Path, after_cli: bool = False) -> bool:
+    """Send `sig` `delay` s after the start (or after the command line's import began);
+    check the outcome; return whether the entry module had run."""
+    out = tmp / f"r-{sig.name}-{delay}-{after_cli}"
+    p = subprocess.Popen([*_command(), "learn", "--out", str(out), "--trials", "100000",
+                          "--set", "trial.timeout_cycles=2", "--quiet"], cwd=tmp,
+                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    if after_cli:
+        deadline = time.monotonic() + 300
+        while not _state(p.pid)[1]:
+            assert p.poll() is None and time.monotonic() < deadline, p.communicate()
+            time.sleep(0.001)
+    end = time.monotonic() + delay
+    while time.monotonic() < end:
+        pass
+    handled, cli = _state(p.pid)
+    p.send_signal(sig)
+    err = p.communicate(timeout=600)[1]  # a cold numba compile holds signals to its end
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    where = f"{sig.name} at {delay} s (handler={handled}, cli={cli}): rc {p.returncode}\n{err}"
+    if handled or cli:
+        assert p.returncode == EXIT[sig], where
+        assert "Traceback" not in err and "Fatal Python error" not in err, where
+        assert len(lines) == 1, where
+        assert lines[0].startswith(f"elegant-mj: error: interrupted by {sig.name}"), where
+        if "while starting" in lines[0]:  # said by the entry module: nothing written yet
+            assert not out.exists() or not any(out.iterdir()), where
+        return True
+    python_said = (sig == signal.SIGINT and p.returncode in (-sig, 1)
+                   and "KeyboardInterrupt" in err)
+    ours = p.returncode == EXIT[sig] and len(lines) == 1 and "elegant-mj: error:" in err
+    assert (p.returncode == -sig and not lines) or python_said or ours, where
+    assert not out.exists() or not any(out.iterdir()), where
+    return False
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_a_signal_at_any_moment_is_one_line_and_its_exit_code(sig, tmp_path):
+    if not Path("/proc/self/status").exists():
+        pytest.skip("needs /proc")
+    for d in DELAYS:
+        _one(sig, d, tmp_path)
+    # However loaded the machine, some land in the command line's import, its calibration,
+    # the loop's loading, the claim of its directory and its first trials.
+    for d in AFTER_CLI:
+        assert _one(sig, d, tmp_path, after_cli=True)
+
+
+def test_the_entry_module_imports_nothing_before_its_handlers(tmp_path):
+    # The window in which a signal meets Python's defaults ends where the console script
+    # imports `elegant_mj.entry`: the package and the entry module must stay that light
+    # (a package that imported ctypes.util to pick MUJOCO_GL ran `ldconfig -p` in a
+    # subprocess there, 0.2-0.4 s under load, and a SIGINT in it printed a traceback).
+    code = ("import signal, sys; before = set(sys.modules); import elegant_mj.entry; "
+            "print(' '.join(sorted(set(sys.modules) - before)))")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                       cwd=tmp_path, env={**os.environ, "PYTHONDONTWRITEBYTECODE": "1"},
+                       check=True)
+    new = set(r.stdout.split())
+    assert new <= {"elegant_mj", "elegant_mj.entry"}, sorted(new)
+
+
+def test_a_finished_command_leaves_the_signals_ignored():
+    # Between the command's end and the exit, the entry module's handler would say
+    # "interrupted ... while starting; nothing was written" and exit 130 over a finished
+    # command's code: the console command leaves the signals ignored instead.
+    from elegant_mj.cli.safety import run_guarded
+
+    def mine(_signum: int, _frame: object) -> None:
+        pass
+
+    old = {s: signal.signal(s, mine) for s in EXIT}
+    try:
+        assert run_guarded(lambda _arg: 0, None, then_ignore=True) == 0
+        assert all(signal.getsignal(s) is signal.SIG_IGN for s in EXIT)
+        for s in EXIT:
+            signal.signal(s, mine)
+        assert run_guarded(lambda _arg: 0, None) == 0  # the API's main(): handlers restored
+        assert all(signal.getsignal(s) is mine for s in EXIT)
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
