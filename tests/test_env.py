@@ -95,6 +95,9 @@ def test_invalid_actions_are_rejected():
         env.step(np.zeros(2))
     with pytest.raises(ValueError, match="finite"):
         env.step(np.array([np.nan]))
+    for bad in ("x", [[0.0], "x"], {}):  # numpy's own "could not convert" named nothing
+        with pytest.raises(ValueError, match="the action is one Lift value"):
+            env.step(bad)
 
 
 def _batch_trials(cfg: Config, cal, trials: int) -> list:

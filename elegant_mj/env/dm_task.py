@@ -170,7 +170,10 @@ def observe(sd: np.ndarray, act: np.ndarray, idx: np.ndarray, ts: np.ndarray,
 
 def lift_from(action: Any) -> float:
     """The one Lift value of an action, checked."""
-    a = np.asarray(action, dtype=np.float64)
+    try:
+        a = np.asarray(action, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"the action is one Lift value (shape (1,)), got {action!r:.80}") from None
     if a.size != 1:
         raise ValueError(f"the action is one Lift value (shape (1,)), got shape {a.shape}")
     lift = float(a.reshape(-1)[0])
