@@ -776,3 +776,16 @@ def test_kill_9_then_recover(tmp_path, calibration):
     got = _complete_trials(tmp_path / "fixed.mcap")
     assert got == list(range(1, len(got) + 1)) and done - 1 <= len(got) <= done
     shutil.rmtree(out)
+
+
+def test_a_log_on_a_terminal_is_refused_naming_it(cfg):
+    # Through the Python API a log path can be a device; the writer needs a seekable file,
+    # and a pty slave ended in "Illegal seek" from inside the writer, naming nothing.
+    master, slave = os.openpty()
+    try:
+        name = os.ttyname(slave)
+        with pytest.raises(LogFileError, match=f"cannot log to {name}: not a regular file"):
+            McapRunLogger(name, cfg)
+    finally:
+        os.close(slave)
+        os.close(master)

@@ -108,6 +108,9 @@ class McapRunLogger:
         self._prev_info: R.PreviousLog | None = None
         try:
             self._file = open_binary_stream(self.path)
+            if not self._file.seekable():  # a tty or pipe: the writer needs positions
+                self._file.close()
+                raise LogFileError(f"cannot log to {self.path}: not a regular file")
         except OSError as exc:
             raise LogFileError(f"cannot create {self.path}: {exc.strerror or exc}") from None
         # Uncompressed chunks: zstd would cost more per frame than the rest of the logging
