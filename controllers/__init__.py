@@ -4,7 +4,7 @@ This package imports neither MuJoCo nor `elegant_mj`: it sees the world only thr
 observation it is given.
 """
 
-from .layout import REFLEX_NAMES, REFLEX_NONE, REFLEX_PE, REFLEX_PP
+from .layout import REFLEX, REFLEX_NAMES
 from .stepper import (
     ElegantStepper,
     StepperParams,
@@ -16,10 +16,8 @@ from .stepper import (
 )
 
 __all__ = [
+    "REFLEX",
     "REFLEX_NAMES",
-    "REFLEX_NONE",
-    "REFLEX_PE",
-    "REFLEX_PP",
     "ElegantStepper",
     "StepperParams",
     "controller_drive",

@@ -68,7 +68,7 @@ class StepperParams:
     range_bias: float
     """Relative range bias b: d' = (1 + b) d + noise."""
     gate: int
-    """Gate of eq. 2, a `layout.GATE_*` code (`controller.gate`)."""
+    """Gate of eq. 2, a `layout.GATE` code (`controller.gate`)."""
     gate_gain: float
     """g while the "phase" or "swing" gate is open: scaled to the stance gate's drive
     (`elegant_mj.sim.gating`), or 1."""
@@ -95,11 +95,11 @@ if {f.name for f in fields(StepperParams)} - _UNPACKED != set(L.PARAM_INDEX):
 def controller_reset(p: np.ndarray, s: np.ndarray, stm: np.ndarray, act: np.ndarray) -> None:
     """Start of a trial: phase 0, bl = T_bl, STM and traces cleared. Weights are kept."""
     s[:] = 0.0
-    s[L.S_BL] = min(max(p[L.P_TONIC_BL], p[L.P_BL_MIN]), p[L.P_BL_MAX])
-    s[L.S_AMP] = p[L.P_AMP]
-    s[L.S_CELL] = -1.0
-    s[L.S_BURST_ON] = 1.0
-    s[L.S_BURST_LEN] = -1.0
+    s[L.STATE.bl] = min(max(p[L.PARAM.tonic_bl], p[L.PARAM.bl_min]), p[L.PARAM.bl_max])
+    s[L.STATE.amp] = p[L.PARAM.amp]
+    s[L.STATE.cell] = -1.0
+    s[L.STATE.burst_on] = 1.0
+    s[L.STATE.burst_len] = -1.0
     stm[:] = 0.0
     act[:] = 0.0
 
@@ -107,15 +107,15 @@ def controller_reset(p: np.ndarray, s: np.ndarray, stm: np.ndarray, act: np.ndar
 @njit
 def stm_gate(p: np.ndarray, phi: float, foot_down: float) -> float:
     """g(t) of eq. 2 for this step (MODEL.md §7): stance (default), the Phase pulse,
-    continuous, or swing; the pulse and swing gates are open at `P_GATE_GAIN`."""
-    mode = int(p[L.P_GATE])
-    if mode == L.GATE_STANCE:
+    continuous, or swing; the pulse and swing gates are open at `PARAM.gate_gain`."""
+    mode = int(p[L.PARAM.gate])
+    if mode == L.GATE.stance:
         return 1.0 if foot_down > 0.5 else 0.0
-    if mode == L.GATE_PHASE:
-        return p[L.P_GATE_GAIN] if phi < p[L.P_PHASE_PULSE] else 0.0
-    if mode == L.GATE_CONTINUOUS:
+    if mode == L.GATE.phase:
+        return p[L.PARAM.gate_gain] if phi < p[L.PARAM.phase_pulse] else 0.0
+    if mode == L.GATE.continuous:
         return 1.0
-    return p[L.P_GATE_GAIN] if foot_down <= 0.5 else 0.0
+    return p[L.PARAM.gate_gain] if foot_down <= 0.5 else 0.0
 
 
 def dbl_bound(p: np.ndarray) -> float:
@@ -126,10 +126,10 @@ def dbl_bound(p: np.ndarray) -> float:
     ||w|| = 1 (w = 0 before the first reflex), so |w_i| <= 1, and |Delta bl| = |sum_i w_i x_i|
     <= max_i |w_i| sum_i x_i <= g_max. (Cauchy-Schwarz gives the same: ||x||_2 <= sum_i x_i.)
     The bound is reached by w = e_i with x_i -> g_max (a long stance in cell i). g_max is 1 for
-    the stance and continuous gates, `P_GATE_GAIN` for the phase and swing gates."""
-    mode = int(p[L.P_GATE])
-    if mode in (L.GATE_PHASE, L.GATE_SWING):
-        return float(p[L.P_GATE_GAIN])
+    the stance and continuous gates, `PARAM.gate_gain` for the phase and swing gates."""
+    mode = int(p[L.PARAM.gate])
+    if mode in (L.GATE.phase, L.GATE.swing):
+        return float(p[L.PARAM.gate_gain])
     return 1.0
 
 
@@ -140,24 +140,24 @@ def controller_sense(p: np.ndarray, s: np.ndarray, stm: np.ndarray, act: np.ndar
     """The first half of a step, up to the BLN's input: learning on this step's reflex
     (eq. 7) and the paw-placement trigger, encoding (§3.2), STM (eq. 2) and traces (eq. 4).
     Returns the range d in strides (-1: nothing in sight), which `controller_drive` needs."""
-    t = s[L.S_TIME]
+    t = s[L.STATE.time]
     if reflex != 0:
-        if p[L.P_LEARN] > 0.0:
-            delta = 1.0 if reflex == L.REFLEX_PP else -1.0
+        if p[L.PARAM.learn] > 0.0:
+            delta = 1.0 if reflex == L.REFLEX.pp else -1.0
             # No eligibility trace: credit goes to the cells in STM at the reflex itself.
-            elig = stm if p[L.P_ELIG_NONE] > 0.0 else act
-            learn(w, elig, delta, p[L.P_LEARNING_RATE], p[L.P_EPSILON])
-        if reflex == L.REFLEX_PP:
-            s[L.S_PP_ACTIVE] = 1.0
-            s[L.S_PP_UNTIL] = t + p[L.P_PP_HOLD]
+            elig = stm if p[L.PARAM.eligibility_none] > 0.0 else act
+            learn(w, elig, delta, p[L.PARAM.learning_rate], p[L.PARAM.epsilon])
+        if reflex == L.REFLEX.pp:
+            s[L.STATE.pp_active] = 1.0
+            s[L.STATE.pp_until] = t + p[L.PARAM.pp_hold]
 
-    d = range_to_strides(range_m, p[L.P_RANGE_OFFSET_M], p[L.P_STRIDE_M], noise,
-                         p[L.P_RANGE_BIAS])
-    cell = encode_cell(d, p[L.P_CELL_WIDTH], int(p[L.P_N_CELLS]))
-    s[L.S_CELL] = cell
+    d = range_to_strides(range_m, p[L.PARAM.range_offset_m], p[L.PARAM.stride_m], noise,
+                         p[L.PARAM.range_bias])
+    cell = encode_cell(d, p[L.PARAM.cell_width], int(p[L.PARAM.n_cells]))
+    s[L.STATE.cell] = cell
 
-    stm_update(stm, cell, stm_gate(p, s[L.S_PHI], foot_down), p[L.P_DT], p[L.P_TAU_STM])
-    trace_update(act, stm, w, p[L.P_DT], p[L.P_TAU_ACT], p[L.P_TRACE_SYNAPSE] > 0.0)
+    stm_update(stm, cell, stm_gate(p, s[L.STATE.phi], foot_down), p[L.PARAM.dt], p[L.PARAM.tau_stm])
+    trace_update(act, stm, w, p[L.PARAM.dt], p[L.PARAM.tau_act], p[L.PARAM.trace_synapse] > 0.0)
     return d
 
 
@@ -167,43 +167,43 @@ def controller_drive(p: np.ndarray, s: np.ndarray, dbl: float, d: float) -> floa
     CPG (Fig. 2) with the lift reflex (which looks at `d`, the range in strides) and the
     paw-placement response. Returns Lift. `controller_step` feeds it sum_i w_i x_i^STM; the
     task `elegant_mj/SteppingBL-v0` feeds it a learner's action instead."""
-    dt = p[L.P_DT]
-    t = s[L.S_TIME]
-    s[L.S_DBL] = dbl
-    bl = bl_update(s[L.S_BL], dbl, dt, p[L.P_TAU_BL], p[L.P_AUTHORITY], p[L.P_TONIC_BL],
-                   p[L.P_BL_MIN], p[L.P_BL_MAX])
-    s[L.S_BL] = bl
+    dt = p[L.PARAM.dt]
+    t = s[L.STATE.time]
+    s[L.STATE.dbl] = dbl
+    bl = bl_update(s[L.STATE.bl], dbl, dt, p[L.PARAM.tau_bl], p[L.PARAM.authority],
+                   p[L.PARAM.tonic_bl], p[L.PARAM.bl_min], p[L.PARAM.bl_max])
+    s[L.STATE.bl] = bl
 
-    soft = p[L.P_SOFTNESS]
-    phi_old = s[L.S_PHI]
-    phi, wrapped = advance_phase(phi_old, dt, p[L.P_PERIOD])
+    soft = p[L.PARAM.softness]
+    phi_old = s[L.STATE.phi]
+    phi, wrapped = advance_phase(phi_old, dt, p[L.PARAM.period])
     if wrapped:
-        s[L.S_CYCLE] += 1.0
+        s[L.STATE.cycle] += 1.0
     onset = 1.0 - 0.5 * soft
     if phi_old < onset <= phi:
         # Burst onset: the lift reflex looks once, for the whole coming swing.
-        reflex_on = 0.0 <= d < p[L.P_LIFT_REFLEX_RANGE]
-        s[L.S_LIFT_REFLEX] = 1.0 if reflex_on else 0.0
-        s[L.S_AMP] = p[L.P_AMP_REFLEX] if reflex_on else p[L.P_AMP]
-        s[L.S_BURST_ON] = 1.0
-        s[L.S_BURST_LEN] = -1.0
-    if s[L.S_BURST_ON] > 0.0 and bl <= phi < onset:
+        reflex_on = 0.0 <= d < p[L.PARAM.lift_reflex_range]
+        s[L.STATE.lift_reflex] = 1.0 if reflex_on else 0.0
+        s[L.STATE.amp] = p[L.PARAM.amp_reflex] if reflex_on else p[L.PARAM.amp]
+        s[L.STATE.burst_on] = 1.0
+        s[L.STATE.burst_len] = -1.0
+    if s[L.STATE.burst_on] > 0.0 and bl <= phi < onset:
         # The burst's half-amplitude point: this cycle's effective burst length.
-        s[L.S_BURST_ON] = 0.0
-        s[L.S_BURST_LEN] = bl
-        s[L.S_BURST_DBL] = dbl
-    s[L.S_PHI] = phi
+        s[L.STATE.burst_on] = 0.0
+        s[L.STATE.burst_len] = bl
+        s[L.STATE.burst_dbl] = dbl
+    s[L.STATE.phi] = phi
 
-    lift = s[L.S_AMP] * burst_shape(phi, bl, soft)
-    if s[L.S_PP_ACTIVE] > 0.0:
-        if t >= s[L.S_PP_UNTIL] and s[L.S_BURST_ON] == 0.0:
-            s[L.S_PP_ACTIVE] = 0.0
-        elif lift < p[L.P_AMP_PP]:
-            lift = p[L.P_AMP_PP]
-    s[L.S_LIFT] = lift
-    s[L.S_PHASE] = phase_pulse(phi, p[L.P_PHASE_PULSE])
-    s[L.S_TIME] = t + dt
-    s[L.S_STEP] += 1.0
+    lift = s[L.STATE.amp] * burst_shape(phi, bl, soft)
+    if s[L.STATE.pp_active] > 0.0:
+        if t >= s[L.STATE.pp_until] and s[L.STATE.burst_on] == 0.0:
+            s[L.STATE.pp_active] = 0.0
+        elif lift < p[L.PARAM.amp_pp]:
+            lift = p[L.PARAM.amp_pp]
+    s[L.STATE.lift] = lift
+    s[L.STATE.phase] = phase_pulse(phi, p[L.PARAM.phase_pulse])
+    s[L.STATE.time] = t + dt
+    s[L.STATE.step] += 1.0
     return lift
 
 
@@ -211,7 +211,7 @@ def controller_drive(p: np.ndarray, s: np.ndarray, dbl: float, d: float) -> floa
 def controller_step(p: np.ndarray, s: np.ndarray, stm: np.ndarray, act: np.ndarray,
                     w: np.ndarray, range_m: float, foot_down: float, reflex: int,
                     noise: float) -> float:
-    """Advance the controller by one step of p[P_DT] and return Lift (the muscle command).
+    """Advance the controller by one step of p[PARAM.dt] and return Lift (the muscle command).
 
     Order within the step: learning on this step's reflex (eq. 7), encoding (§3.2), STM (eq. 2),
     traces (eq. 4) (`controller_sense`), then the BLN (eqs. 3, 5, 6), the CPG (Fig. 2) with the
@@ -295,7 +295,7 @@ class ElegantStepper:
 
     @property
     def bl(self) -> float:
-        return float(self.s[L.S_BL])
+        return float(self.s[L.STATE.bl])
 
     @property
     def weights(self) -> np.ndarray:

@@ -52,8 +52,8 @@ def _run(cfg: Config, trials: int, log_every: int = 0) -> dict[str, Any]:
         bls += res.bl
         outcomes[res.outcome] = outcomes.get(res.outcome, 0) + 1
         if res.frames is not None:
-            late = res.frames[res.frames[:, K.F_TIME] >= 2 * cfg.controller.period]
-            min_h.append(float(late[:, K.F_FOOT_Z].min()) / cfg.model.unit_length)
+            late = res.frames[res.frames[:, K.FRAME.time] >= 2 * cfg.controller.period]
+            min_h.append(float(late[:, K.FRAME.foot_z].min()) / cfg.model.unit_length)
     w = runner.weights
     return {"trials": trials, "errors": errors, "touchdowns_per_trial": float(np.mean(touchdowns)),
             "outcomes": outcomes, "bl_values": sorted({round(b, 6) for b in bls})[:5],

@@ -54,8 +54,8 @@ def relaxation(cfg: Config, res: TrialResult) -> tuple[float, float]:
     f = res.frames
     assert f is not None and len(f)
     nominal = cfg.controller.tonic_bl
-    rel = np.abs(f[:, K.F_BL] - nominal) / nominal
-    before = f[:, K.F_TIME] <= res.physics_steps * step_s(cfg) + 1e-9
+    rel = np.abs(f[:, K.FRAME.bl] - nominal) / nominal
+    before = f[:, K.FRAME.time] <= res.physics_steps * step_s(cfg) + 1e-9
     return float(rel[before].max()), float(rel[-1])
 
 
@@ -83,7 +83,7 @@ def fig3(cfg: Config, w: np.ndarray, d0: float, path: Path | None) -> dict[str, 
         f = res.frames
         assert f is not None
         lw = 1.0 if label.startswith("before") else 2.5
-        ax.plot(f[:, K.F_DIST], f[:, K.F_FOOT_Z] / u, style, lw=lw,
+        ax.plot(f[:, K.FRAME.dist], f[:, K.FRAME.foot_z] / u, style, lw=lw,
                 label=f"{label}: {len(res.reflexes)} reflex(es), {res.outcome}")
     _obstacle_patch(ax, cfg.trial.scale, stride_u)
     ax.set_xlabel("distance of the foot before the obstacle's near face (S)")
@@ -107,13 +107,13 @@ def fig4(cfg: Config, w: np.ndarray, d0s: list[float], path: Path | None) -> dic
         res = replay(cfg, w, d0, after_cycles=AFTER_CYCLES)
         f = res.frames
         assert f is not None
-        rel = np.abs(f[:, K.F_BL] - nominal) / nominal
+        rel = np.abs(f[:, K.FRAME.bl] - nominal) / nominal
         p, a = relaxation(cfg, res)
         peak.append(p)
         after.append(a)
         if ax is None:
             continue
-        ax.plot(f[:, K.F_DIST], rel, lw=1.2, label=f"d0 = {d0:.2f} S ({res.outcome}, "
+        ax.plot(f[:, K.FRAME.dist], rel, lw=1.2, label=f"d0 = {d0:.2f} S ({res.outcome}, "
                                                      f"{len(res.reflexes)} reflexes)")
     result = {"peak_relative_modulation": peak, "modulation_after": after}
     if ax is None:

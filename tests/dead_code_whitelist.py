@@ -61,3 +61,10 @@ _.close_extras
 _._totals
 _.episode_records
 N_SZ
+
+# Slots of a named layout that no code reads but that hold their place in an array another
+# library fills: MuJoCo's contact-sensor data (sim.sensing.CONTACT, mjCONDATA order).
+force_t1
+force_t2
+normal_x
+normal_y

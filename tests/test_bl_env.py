@@ -19,7 +19,7 @@ from elegant_mj.env.bl_env import SteppingBLEnv
 from elegant_mj.env.bl_policy import BLNPolicy
 from elegant_mj.errors import ConfigError
 from elegant_mj.sim.calibration import calibrate, params_for
-from elegant_mj.sim.sensing import TS_TOUCHDOWN
+from elegant_mj.sim.sensing import MONITOR
 from elegant_mj.sim.trial import TrialRunner, d0_for_trial
 
 SHORT = ["trial.timeout_cycles=2"]
@@ -110,7 +110,7 @@ def test_one_decision_per_stance(cal):
         assert env.observation_space.contains(obs)
         if term or trunc:
             break
-        assert env.episode.ts[TS_TOUCHDOWN] > 0  # span ended there
+        assert env.episode.ts[MONITOR.touchdown] > 0  # span ended there
         last = info
     assert info["outcome"] == "cleared" and last is not None
     assert info["cycle"] - 1 <= n <= info["cycle"] + 2

@@ -13,7 +13,7 @@ import pytest
 
 from elegant_mj.config import Config, ControllerConfig, physics_key
 from elegant_mj.config.validate import DECLARED
-from elegant_mj.controllers import REFLEX_PE, REFLEX_PP, ElegantStepper, StepperParams
+from elegant_mj.controllers import REFLEX, ElegantStepper, StepperParams
 from elegant_mj.controllers import layout as L
 from elegant_mj.controllers.bln import bl_update, bln_drive, stm_update, trace_update
 from elegant_mj.controllers.cpg import advance_phase, burst_shape, phase_pulse
@@ -128,7 +128,7 @@ def test_stepper_lift_reflex_at_burst_onset():
     assert max(lifts) == pytest.approx(0.7)
     lifts = [st.act(obs_near)[0] for _ in range(100)]  # the onset of cycle 2 (phi 0.975)
     assert max(lifts) == pytest.approx(0.9)
-    assert st.s[L.S_LIFT_REFLEX] == 1.0
+    assert st.s[L.STATE.lift_reflex] == 1.0
     st.reset()
     lifts = [st.act(obs_near)[0] for _ in range(20)]  # the first swing starts at reset
     assert max(lifts) == pytest.approx(0.7)
@@ -139,15 +139,15 @@ def test_stepper_pp_response_and_learning_signs():
     obs = {"range": 0.1025, "foot_down": 1, "reflex": 0}
     for _ in range(50):
         st.act(obs)
-    cell = int(st.s[L.S_CELL])
+    cell = int(st.s[L.STATE.cell])
     assert cell == 20  # 0.1025 m / 0.05 m = 2.05 S
-    lift = st.act({"range": 0.1025, "foot_down": 0, "reflex": REFLEX_PP})[0]
+    lift = st.act({"range": 0.1025, "foot_down": 0, "reflex": REFLEX.pp})[0]
     assert lift >= 1.1  # paw placement lifts the paw higher
     assert st.w[cell] > 0  # pp: weights up -> shorter strides
     st2 = ElegantStepper(_params(learning_rate=0.5, epsilon=0.1))
     for _ in range(50):
         st2.act(obs)
-    st2.act({"range": 0.1025, "foot_down": 1, "reflex": REFLEX_PE})
+    st2.act({"range": 0.1025, "foot_down": 1, "reflex": REFLEX.pe})
     assert st2.w[cell] < 0  # pe: weights down -> longer strides
 
 

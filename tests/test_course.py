@@ -124,8 +124,8 @@ def test_each_obstacles_contacts_raise_reflexes_and_the_trial_ends_past_the_last
             assert 0 <= j < len(course.obstacles)
             touched.add(j)
             # The foot was at obstacle j when its sensor fired: within a stride of its faces.
-            k = int(np.argmin(np.abs(f[:, K.F_TIME] - r["t"])))
-            x = -f[k, K.F_DIST]
+            k = int(np.argmin(np.abs(f[:, K.FRAME.time] - r["t"])))
+            x = -f[k, K.FRAME.dist]
             assert course.near_s[j] - 1.0 < x < course.far_s[j] + 1.0
         past = [ff for ff in res.footfalls if -ff > course.far_s[-1]]
         if res.outcome == "cleared":

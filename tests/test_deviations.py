@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from elegant_mj.config import Config, paper_preset
-from elegant_mj.controllers import REFLEX_PP, ElegantStepper
+from elegant_mj.controllers import REFLEX, ElegantStepper
 from elegant_mj.controllers import layout as L
 from elegant_mj.controllers.learning import learn as eq7
 from elegant_mj.sim import kernel as K
@@ -57,7 +57,7 @@ def test_literal_eq4_never_starts_learning():
         st = ElegantStepper(_params(trace_synapse=source == "synapse"))
         for _ in range(60):
             st.act({"range": 0.1, "foot_down": 1, "reflex": 0})
-        st.act({"range": 0.1, "foot_down": 0, "reflex": REFLEX_PP})
+        st.act({"range": 0.1, "foot_down": 0, "reflex": REFLEX.pp})
         assert bool(np.any(st.w)) is learns
 
 
@@ -117,11 +117,11 @@ def _lag_63(tau: float, kinematic: bool) -> float:
     c.model.tau_flex = tau
     f = _free_runner(c, 0.7, 0.5, 1).run(0.0).frames
     assert f is not None
-    t = f[:, K.F_TIME]
+    t = f[:, K.FRAME.time]
     if kinematic:  # the paper: foot height follows Flex with no further dynamics
-        x, final = f[:, K.F_FLEX], 0.7
+        x, final = f[:, K.FRAME.flex], 0.7
     else:
-        x, final = f[:, K.F_Q], 0.7 - c.model.stance_preload
+        x, final = f[:, K.FRAME.q], 0.7 - c.model.stance_preload
     return float(t[np.argmax(x >= 0.632 * final)])
 
 
@@ -142,7 +142,7 @@ def test_default_range_cells_cover_zero_to_four_strides():
     cells = {}
     for d in (0.05, 2.05, 3.95, 4.05, 6.5):
         st.act({"range": d * 0.05, "foot_down": 1, "reflex": 0})
-        cells[d] = int(st.s[L.S_CELL])
+        cells[d] = int(st.s[L.STATE.cell])
     assert cells == {0.05: 0, 2.05: 20, 3.95: 39, 4.05: -1, 6.5: -1}
 
 
@@ -168,13 +168,13 @@ def test_pp_response_targets_2_5_u_and_holds(calibration):
     far = {"range": 1.0, "foot_down": 1, "reflex": 0}
     for _ in range(50):  # to phi = 0.5: the burst is over
         st.act(far)
-    held = [st.act({**far, "reflex": REFLEX_PP})[0]] + [st.act(far)[0] for _ in range(30)]
+    held = [st.act({**far, "reflex": REFLEX.pp})[0]] + [st.act(far)[0] for _ in range(30)]
     assert sum(x >= 1.1 for x in held) == 15  # 0.15 s of 0.01 s steps
     assert held[15] == 0.0
     st.reset()
     for _ in range(5):  # phi = 0.05, in the burst
         st.act(far)
-    held = [st.act({**far, "reflex": REFLEX_PP})[0]] + [st.act(far)[0] for _ in range(30)]
+    held = [st.act({**far, "reflex": REFLEX.pp})[0]] + [st.act(far)[0] for _ in range(30)]
     # Held to the burst's end (phi = bl = 0.25): 0.19 s from the pp at t = 0.05 s, not 0.15 s.
     assert sum(x >= 1.1 for x in held) == 19
 
@@ -193,15 +193,16 @@ def test_stance_gate_is_foot_belt_or_foot_on_an_obstacle_top(cfg):
     """g = 1 when the foot-belt sensor finds contact, or the foot's obstacle sensor finds one
     whose normal is vertical (the top face); not against a face, not for the shank."""
     ph = LegPhysics.build(cfg)
-    idx, top = ph.idx, ph.tp[S.TP_TOP_NZ]
+    idx, top = ph.idx, ph.tp[S.TRIAL_PARAM.top_nz]
     sd = np.zeros_like(ph.data.sensordata)
-    foot, shank = idx[S.I_OBS0], idx[S.I_OBS0 + 1]
+    foot, shank = idx[S.SENSOR.obs0], idx[S.SENSOR.obs0 + 1]
 
     def down(**set_):
         sd[:] = 0.0
         for adr, v in set_.items():
-            sd[{"belt": idx[S.I_FOOT_BELT], "foot": foot, "shank": shank,
-                "foot_nz": foot + S.C_NORMAL_Z, "shank_nz": shank + S.C_NORMAL_Z}[adr]] = v
+            sd[{"belt": idx[S.SENSOR.foot_belt], "foot": foot, "shank": shank,
+                "foot_nz": foot + S.CONTACT.normal_z,
+                "shank_nz": shank + S.CONTACT.normal_z}[adr]] = v
         return S.foot_down(sd, idx, top)
 
     assert down() == 0.0
@@ -221,8 +222,8 @@ def test_stance_is_held_by_the_joint_limit_not_the_foot_belt_pair(cfg, calibrati
     force = []
     for _ in range(250):
         mujoco.mj_step(m, d)
-        force.append(d.sensordata[ph.idx[S.I_FOOT_BELT] + S.C_FORCE_N])
-    assert d.sensordata[ph.idx[S.I_FOOT_BELT] + S.C_FOUND] > 0
+        force.append(d.sensordata[ph.idx[S.SENSOR.foot_belt] + S.CONTACT.force_n])
+    assert d.sensordata[ph.idx[S.SENSOR.foot_belt] + S.CONTACT.found] > 0
     assert max(force) < 0.2
     limit_torque = abs(d.qfrc_constraint[m.jnt_dofadr[m.joint("hip").id]])
     assert 4.0 < limit_torque < 8.0
@@ -249,5 +250,5 @@ def test_stalled_trial_ends_as_failed_after_three_cycles(cfg, calibration):
     assert failed.outcome == "failed"
     n = round(c.trial.stall_cycles * c.controller.period / c.model.timestep)
     f = failed.frames
-    assert f is not None and f[-n:, K.F_OBS_FOUND].min() == 1.0
+    assert f is not None and f[-n:, K.FRAME.obs_found].min() == 1.0
     assert free.outcome != "failed" and free.physics_steps > failed.physics_steps

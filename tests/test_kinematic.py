@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from elegant_mj.config import Config, paper_preset
-from elegant_mj.controllers import REFLEX_NONE, REFLEX_PE, REFLEX_PP, ElegantStepper
+from elegant_mj.controllers import REFLEX, ElegantStepper
 from elegant_mj.controllers import layout as L
 from elegant_mj.errors import ConfigError, ResumeError
 from elegant_mj.sim import kernel as K
@@ -52,29 +52,29 @@ def test_muscle_is_one_euler_step_of_eq_1():
     p = wp(tau=0.05)
     ws = np.zeros(KW.N_WS)
     KW.world_step(ws, p, 1.0)  # Flex += 0.01/0.05 (1 - 0) = 0.2
-    assert ws[KW.WS_FLEX] == pytest.approx(0.2)
-    assert ws[KW.WS_DFLEX] == pytest.approx(20.0)
+    assert ws[KW.WORLD.flex] == pytest.approx(0.2)
+    assert ws[KW.WORLD.dflex] == pytest.approx(20.0)
     KW.world_step(ws, p, 1.0)  # 0.2 + 0.2 (1 - 0.2) = 0.36
-    assert ws[KW.WS_FLEX] == pytest.approx(0.36)
+    assert ws[KW.WORLD.flex] == pytest.approx(0.36)
     KW.world_step(ws, p, 0.0)  # 0.36 - 0.2 0.36 = 0.288, extending
-    assert ws[KW.WS_FLEX] == pytest.approx(0.288)
-    assert ws[KW.WS_DFLEX] == pytest.approx(-7.2)
-    assert ws[KW.WS_H] == pytest.approx(6.0 * U * (1 - math.cos(0.288)))
-    assert ws[KW.WS_T] == pytest.approx(0.03)
+    assert ws[KW.WORLD.flex] == pytest.approx(0.288)
+    assert ws[KW.WORLD.dflex] == pytest.approx(-7.2)
+    assert ws[KW.WORLD.h] == pytest.approx(6.0 * U * (1 - math.cos(0.288)))
+    assert ws[KW.WORLD.t] == pytest.approx(0.03)
 
 
 def test_ground_moves_at_4_u_per_s_only_while_the_foot_is_up():
     p = wp()
     ws = np.zeros(KW.N_WS)
-    ws[KW.WS_BELT_X] = 1.0
-    ws[KW.WS_DOWN] = 0.0  # up: 4 u/s for 0.01 s
+    ws[KW.WORLD.belt_x] = 1.0
+    ws[KW.WORLD.down] = 0.0  # up: 4 u/s for 0.01 s
     KW.world_step(ws, p, 0.5)
-    assert ws[KW.WS_BELT_X] == pytest.approx(1.0 - 4.0 * U * 0.01)
-    assert ws[KW.WS_BELT_V] == pytest.approx(-4.0 * U)
-    ws[KW.WS_DOWN] = 1.0  # down: still
+    assert ws[KW.WORLD.belt_x] == pytest.approx(1.0 - 4.0 * U * 0.01)
+    assert ws[KW.WORLD.belt_v] == pytest.approx(-4.0 * U)
+    ws[KW.WORLD.down] = 1.0  # down: still
     KW.world_step(ws, p, 0.5)
-    assert ws[KW.WS_BELT_X] == pytest.approx(1.0 - 4.0 * U * 0.01)
-    assert ws[KW.WS_BELT_V] == 0.0
+    assert ws[KW.WORLD.belt_x] == pytest.approx(1.0 - 4.0 * U * 0.01)
+    assert ws[KW.WORLD.belt_v] == 0.0
 
 
 def test_down_is_at_most_the_ground_tolerance():
@@ -92,10 +92,10 @@ def _rect(near_u: float, width_u: float, height_u: float) -> np.ndarray:
 
 def _monitor(ws: np.ndarray, obs: np.ndarray, h_u: float, dflex: float, belt_x_u: float,
              rf: np.ndarray) -> int:
-    ws[KW.WS_H] = h_u * U
-    ws[KW.WS_DFLEX] = dflex
-    ws[KW.WS_BELT_X] = belt_x_u * U
-    ws[KW.WS_T] += 0.01
+    ws[KW.WORLD.h] = h_u * U
+    ws[KW.WORLD.dflex] = dflex
+    ws[KW.WORLD.belt_x] = belt_x_u * U
+    ws[KW.WORLD.t] += 0.01
     return KW.monitor(ws, wp(), obs, np.zeros(8), rf)
 
 
@@ -104,21 +104,21 @@ def test_reflexes_inferred_from_the_foot_point_in_the_rectangle():
     rf = np.zeros((8, 4))
     ws = np.zeros(KW.N_WS)
     # Near face 0.01 u ahead: outside, no event.
-    assert _monitor(ws, obs, 0.5, 1.0, -1.99, rf) == REFLEX_NONE
+    assert _monitor(ws, obs, 0.5, 1.0, -1.99, rf) == REFLEX.none
     # The near face reaches the foot (edge included) while flexing: pp, once.
-    assert _monitor(ws, obs, 0.5, 1.0, -2.0, rf) == REFLEX_PP
-    assert _monitor(ws, obs, 0.9, 1.0, -2.1, rf) == REFLEX_NONE  # same episode
-    assert ws[KW.WS_N_REFLEX] == 1
+    assert _monitor(ws, obs, 0.5, 1.0, -2.0, rf) == REFLEX.pp
+    assert _monitor(ws, obs, 0.9, 1.0, -2.1, rf) == REFLEX.none  # same episode
+    assert ws[KW.WORLD.n_reflex] == 1
     # Up through the top edge (H = 1.2 u is inside), then above it: the episode ends.
-    assert _monitor(ws, obs, 1.2, -1.0, -2.12, rf) == REFLEX_NONE
-    assert _monitor(ws, obs, 1.3, -1.0, -2.14, rf) == REFLEX_NONE
+    assert _monitor(ws, obs, 1.2, -1.0, -2.12, rf) == REFLEX.none
+    assert _monitor(ws, obs, 1.3, -1.0, -2.14, rf) == REFLEX.none
     # Coming down onto it while extending: a new episode, pe.
-    assert _monitor(ws, obs, 1.1, -1.0, -2.16, rf) == REFLEX_PE
+    assert _monitor(ws, obs, 1.1, -1.0, -2.16, rf) == REFLEX.pe
     # dFlex/dt = 0 at onset is not flexing: pe. The far face (x = far) is inside too.
     ws2 = np.zeros(KW.N_WS)
-    assert _monitor(ws2, obs, 0.2, 0.0, -2.24, np.zeros((8, 4))) == REFLEX_PE
-    assert _monitor(np.zeros(KW.N_WS), obs, 0.2, 1.0, -2.2401, np.zeros((8, 4))) == REFLEX_NONE
-    assert list(rf[:2, 0]) == [REFLEX_PP, REFLEX_PE]
+    assert _monitor(ws2, obs, 0.2, 0.0, -2.24, np.zeros((8, 4))) == REFLEX.pe
+    assert _monitor(np.zeros(KW.N_WS), obs, 0.2, 1.0, -2.2401, np.zeros((8, 4))) == REFLEX.none
+    assert list(rf[:2, 0]) == [REFLEX.pp, REFLEX.pe]
     assert rf[0, 3] == 0  # obstacle index
 
 
@@ -138,8 +138,8 @@ def _inputs(f: np.ndarray, first: tuple[float, float, int], noise: np.ndarray
     frame k holds what the world sensed after step k, i.e. step k+1's inputs."""
     rows = [(*first, float(noise[0]))]
     for k in range(len(f) - 1):
-        rows.append((float(f[k, K.F_RANGE]), float(f[k, K.F_DOWN]), int(f[k, K.F_REFLEX]),
-                     float(noise[k + 1])))
+        rows.append((float(f[k, K.FRAME.range]), float(f[k, K.FRAME.down]),
+                     int(f[k, K.FRAME.reflex]), float(noise[k + 1])))
     return rows
 
 
@@ -178,10 +178,10 @@ def test_same_inputs_give_the_same_controller_outputs_in_either_world(world):
     assert res.error and res.frames is not None
     f = res.frames[: res.physics_steps]
     first_range = d0_for_trial(cfg, 3, i) * cal.stride_m - cal.range_offset_m
-    rows = _inputs(f, (first_range, 1.0, REFLEX_NONE), runner.stepper.noise)
+    rows = _inputs(f, (first_range, 1.0, REFLEX.none), runner.stepper.noise)
     lifts, bls, w = _replay(params, w0, 3, i, rows)
-    assert np.array_equal(np.array(lifts), f[:, K.F_LIFT])
-    assert np.array_equal(np.array(bls), f[:, K.F_BL])
+    assert np.array_equal(np.array(lifts), f[:, K.FRAME.lift])
+    assert np.array_equal(np.array(bls), f[:, K.FRAME.bl])
     assert np.array_equal(w, runner.weights)
     assert not np.array_equal(w, w0)  # the trial's reflex changed them
 
@@ -190,8 +190,8 @@ def test_same_inputs_give_the_same_controller_outputs_in_either_world(world):
 def _touchdown_phase(cfg: Config) -> float:
     cal = calibrate(cfg)
     f = _free_runner(cfg, cal.amp, cfg.controller.tonic_bl, 8).run(0.0).frames
-    late = f[f[:, K.F_TIME] > 3 * cfg.controller.period]
-    down, t = late[:, K.F_DOWN], late[:, K.F_TIME]
+    late = f[f[:, K.FRAME.time] > 3 * cfg.controller.period]
+    down, t = late[:, K.FRAME.down], late[:, K.FRAME.time]
     td = t[1:][(down[1:] > 0) & (down[:-1] == 0)]
     return float(np.mean(td % cfg.controller.period))
 
@@ -205,7 +205,7 @@ def test_ground_tolerance_default_lands_the_foot_when_the_leg_does():
     paper = kin(paper_preset())
     cal = calibrate(paper)
     f = _free_runner(world_config(paper), cal.amp, 0.25, 8).run(0.0).frames
-    h_min = f[f[:, K.F_TIME] > 3, K.F_FOOT_Z].min() / U
+    h_min = f[f[:, K.FRAME.time] > 3, K.FRAME.foot_z].min() / U
     assert 0.0 < h_min < 1e-10
 
     physical = _touchdown_phase(Config())
@@ -316,8 +316,8 @@ def test_outcomes_and_no_stall_in_the_kinematic_world():
     runner = make_runner(cfg, params_for(cfg, calibrate(cfg)), seed=0)
     outcomes = {runner.run(d0_for_trial(cfg, 0, i)).outcome for i in range(20)}
     assert outcomes <= {"cleared", "timeout"}  # the foot passes through: never "failed"
-    assert S.OUTCOME_NAMES[S.OUTCOME_CLEARED] in outcomes
-    assert L.REFLEX_NAMES[REFLEX_PP] == "pp"
+    assert S.OUTCOME_NAMES[S.OUTCOME.cleared] in outcomes
+    assert L.REFLEX_NAMES[REFLEX.pp] == "pp"
 
 
 def test_bench_times_both_worlds_on_the_same_trials():

@@ -182,20 +182,21 @@ def test_flat_fields_match_frames(logged, cfg):
     col = {n: np.array([getattr(m, n) for m in st]) for n in
            ("q", "qdot", "knee", "flex", "H", "foot_z", "foot_down", "belt_x", "belt_v",
             "range", "distance", "obstacle_contact", "obstacle_force")}
-    np.testing.assert_array_equal(col["q"], frames[:, K.F_Q])
-    np.testing.assert_array_equal(col["qdot"], frames[:, K.F_QDOT])
-    np.testing.assert_array_equal(col["flex"], frames[:, K.F_FLEX])
-    np.testing.assert_allclose(col["H"], frames[:, K.F_FOOT_Z] / cfg.model.unit_length)
-    np.testing.assert_array_equal(col["foot_down"], frames[:, K.F_DOWN] > 0.5)
-    np.testing.assert_array_equal(col["belt_v"], frames[:, K.F_BELT_V])
-    np.testing.assert_array_equal(col["range"], frames[:, K.F_RANGE])
-    np.testing.assert_array_equal(col["obstacle_contact"], frames[:, K.F_OBS_FOUND] > 0.5)
+    np.testing.assert_array_equal(col["q"], frames[:, K.FRAME.q])
+    np.testing.assert_array_equal(col["qdot"], frames[:, K.FRAME.qdot])
+    np.testing.assert_array_equal(col["flex"], frames[:, K.FRAME.flex])
+    np.testing.assert_allclose(col["H"], frames[:, K.FRAME.foot_z] / cfg.model.unit_length)
+    np.testing.assert_array_equal(col["foot_down"], frames[:, K.FRAME.down] > 0.5)
+    np.testing.assert_array_equal(col["belt_v"], frames[:, K.FRAME.belt_v])
+    np.testing.assert_array_equal(col["range"], frames[:, K.FRAME.range])
+    np.testing.assert_array_equal(col["obstacle_contact"], frames[:, K.FRAME.obs_found] > 0.5)
     bl = np.array([m.bl for m in ctl])
-    np.testing.assert_array_equal(bl, frames[:, K.F_BL])
-    np.testing.assert_array_equal([m.dbl for m in ctl], frames[:, K.F_DBL])
-    np.testing.assert_array_equal([m.lift for m in ctl], frames[:, K.F_LIFT])
-    np.testing.assert_array_equal([m.cell for m in ctl], frames[:, K.F_CELL].astype(int))
-    np.testing.assert_array_equal([m.lift_reflex for m in ctl], frames[:, K.F_LIFT_REFLEX] > 0.5)
+    np.testing.assert_array_equal(bl, frames[:, K.FRAME.bl])
+    np.testing.assert_array_equal([m.dbl for m in ctl], frames[:, K.FRAME.dbl])
+    np.testing.assert_array_equal([m.lift for m in ctl], frames[:, K.FRAME.lift])
+    np.testing.assert_array_equal([m.cell for m in ctl], frames[:, K.FRAME.cell].astype(int))
+    np.testing.assert_array_equal([m.lift_reflex for m in ctl],
+                                  frames[:, K.FRAME.lift_reflex] > 0.5)
     phi = np.array([m.phi for m in ctl])
     assert np.all((phi >= 0) & (phi < 1))
     assert col["obstacle_contact"].any() and col["foot_down"].any() and not col["foot_down"].all()
@@ -228,12 +229,12 @@ def test_scene_is_sent_on_change_in_the_leg_frames(logged, cfg):
                 ent["belt"].frame_id, ent["obstacle0"].frame_id) == (
                     "thigh", "shank", "shank", "belt", "belt")
         assert ent["thigh"].timestamp.seconds * 10**9 + ent["thigh"].timestamp.nanos == t
-        stance = f[K.F_DOWN] > 0.5
+        stance = f[K.FRAME.down] > 0.5
         assert ("stance" in ent) == stance and ("stance" in deleted) == (not stance)
         assert (_colour(ent["foot"].spheres[0]) == SC.STANCE_RGBA) == stance
-        touched = f[K.F_OBS_FOUND] > 0.5
+        touched = f[K.FRAME.obs_found] > 0.5
         assert (_colour(ent["obstacle0"].cubes[0]) == SC.TOUCHED_RGBA) == touched
-        sight = f[K.F_RANGE] >= 0
+        sight = f[K.FRAME.range] >= 0
         assert ("range_hit" in ent) == sight
         seen["stance"] += stance
         seen["touched"] += touched
@@ -292,7 +293,7 @@ def test_scene_matches_mujoco_kinematics(cfg, params):
     ph.forward()
     ts = np.zeros(S.N_TS)
     S.monitor_reset(ts, ph.data.sensordata, ph.idx, ph.tp)
-    ts[S.TS_T] = 0.5
+    ts[S.MONITOR.t] = 0.5
     frame = np.zeros((1, K.N_FIELDS))
     K.write_frame(frame[0], ph.data.sensordata, ph.data.act, ph.data.qpos, ph.idx, ts,
                   ph.knee_qpos, 0.0)
@@ -329,11 +330,11 @@ def test_several_obstacles_each_turn_yellow_while_touched(cfg):
     assert [o[0] for o in geom.obstacles] == ["obstacle0", "obstacle1", "obstacle2"]
     d = mujoco.MjData(m)
     frames = np.zeros((3, K.N_FIELDS))
-    frames[:, K.F_OBS_FOUND] = 1.0
+    frames[:, K.FRAME.obs_found] = 1.0
     for i, (name, lo, hi) in enumerate(geom.obstacles):
         # Slide the belt so that obstacle i's middle is under the foot (q = knee = 0).
-        frames[i, K.F_BELT_X] = geom.hip[0] - geom.belt[0] - (lo + hi) / 2
-        d.qpos[m.joint("belt").qposadr[0]] = frames[i, K.F_BELT_X]
+        frames[i, K.FRAME.belt_x] = geom.hip[0] - geom.belt[0] - (lo + hi) / 2
+        d.qpos[m.joint("belt").qposadr[0]] = frames[i, K.FRAME.belt_x]
         mujoco.mj_forward(m, d)
         assert abs(d.geom(name).xpos[0] - d.site("foot").xpos[0]) < 1e-9
     np.testing.assert_array_equal(SC.touched_obstacle(geom, frames), [0, 1, 2])
@@ -345,7 +346,7 @@ def test_several_obstacles_each_turn_yellow_while_touched(cfg):
                    if e.id.startswith("obstacle")}
         assert set(colours) == {"obstacle0", "obstacle1", "obstacle2"}
         assert [c == SC.TOUCHED_RGBA for c in colours.values()] == [j == i for j in range(3)]
-    frames[:, K.F_OBS_FOUND] = 0.0
+    frames[:, K.FRAME.obs_found] = 0.0
     assert (SC.touched_obstacle(geom, frames) == -1).all()
 
 
@@ -646,7 +647,7 @@ def test_episode_api_with_a_stepped_physics(tmp_path, cfg, params):
             f = np.full(K.N_FIELDS, np.nan)  # no controller: its fields stay NaN
             K.write_frame(f, d.sensordata, d.act, d.qpos, ph.idx, ts, ph.knee_qpos,
                           float(d.ctrl[ph.muscle_id]))
-            f[K.F_CELL] = -1.0
+            f[K.FRAME.cell] = -1.0
             rows.append(f)
     frames = np.array(rows)
     assert frames.shape == (80, K.N_FIELDS)

@@ -84,5 +84,5 @@ def test_stability_across_scales(cfg, calibration, scale):
         warn = runner.physics.data.ptr.warning
         assert sum(int(warn[i].number) for i in range(len(warn))) == 0
         # Foot point never more than 1 mm into the belt or the obstacle top.
-        assert f[:, K.F_FOOT_Z].min() > -1e-3
-        assert np.all(f[:, K.F_Q] > -0.01)
+        assert f[:, K.FRAME.foot_z].min() > -1e-3
+        assert np.all(f[:, K.FRAME.q] > -0.01)

@@ -34,21 +34,21 @@ def test_compiled_loop_matches_python_loop_bit_for_bit(cfg, params):
     reflex = 0
     steps = 0
     while True:
-        down = S.foot_down(d.sensordata, ph.idx, ph.tp[S.TP_TOP_NZ])
-        assert down == ts[S.TS_DOWN]  # what the loop reads instead of sensing again
+        down = S.foot_down(d.sensordata, ph.idx, ph.tp[S.TRIAL_PARAM.top_nz])
+        assert down == ts[S.MONITOR.down]  # what the loop reads instead of sensing again
         lift = controller_step(st.p, st.s, st.stm, st.act_trace, st.w,
-                               d.sensordata[ph.idx[S.I_RANGE]], down, reflex, 0.0)
+                               d.sensordata[ph.idx[S.SENSOR.range]], down, reflex, 0.0)
         d.ctrl[ph.muscle_id] = lift
         d.ctrl[ph.belt_id] = S.belt_command(down, ph.tp)
         mujoco.mj_step(m, d)
         steps += 1
         reflex = S.monitor_step(d.sensordata, d.act_dot, ph.idx, ph.tp, ts, ff, rf)
-        if ts[S.TS_OUTCOME] != 0:
+        if ts[S.MONITOR.outcome] != 0:
             break
     assert steps == res.physics_steps
     assert np.array_equal(d.qpos, q_compiled)
     assert np.array_equal(st.w, w_compiled)
-    assert list(ff[: int(ts[S.TS_N_FOOTFALLS])]) == res.footfalls
+    assert list(ff[: int(ts[S.MONITOR.n_footfalls])]) == res.footfalls
 
 
 def test_walking_on_after_the_end_keeps_the_trial_record(cfg, params):

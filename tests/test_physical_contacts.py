@@ -28,10 +28,10 @@ def test_untrained_leg_hits_obstacle_and_fires_reflex(cfg, params, d0):
     assert f is not None and res.error
     assert {r["kind"] for r in res.reflexes} <= {"pp", "pe"}
     for ev in res.reflexes:
-        i = int(np.argmin(np.abs(f[:, K.F_TIME] - ev["t"])))
-        assert f[i, K.F_TIME] == pytest.approx(ev["t"], abs=1e-6)
-        assert f[i, K.F_OBS_FOUND] == 1.0
-        assert f[i, K.F_OBS_FORCE] > 0.0
+        i = int(np.argmin(np.abs(f[:, K.FRAME.time] - ev["t"])))
+        assert f[i, K.FRAME.time] == pytest.approx(ev["t"], abs=1e-6)
+        assert f[i, K.FRAME.obs_found] == 1.0
+        assert f[i, K.FRAME.obs_force] > 0.0
 
 
 @pytest.mark.parametrize("d0", CLEAN)
@@ -40,7 +40,7 @@ def test_untrained_clean_clear_has_no_contact_at_all(cfg, params, d0):
     f = res.frames
     assert f is not None
     assert res.outcome == "cleared" and not res.error
-    assert f[:, K.F_OBS_FOUND].max() == 0.0 and f[:, K.F_OBS_FORCE].max() == 0.0
+    assert f[:, K.FRAME.obs_found].max() == 0.0 and f[:, K.FRAME.obs_force].max() == 0.0
 
 
 def test_trained_leg_clears_without_contact(cfg, calibration, tmp_path):
@@ -58,7 +58,7 @@ def test_trained_leg_clears_without_contact(cfg, calibration, tmp_path):
         res = runner.run(d0_for_trial(c, 99, i))
         f = res.frames
         if not res.error and res.outcome == "cleared":
-            assert f[:, K.F_OBS_FOUND].max() == 0.0  # never touched
+            assert f[:, K.FRAME.obs_found].max() == 0.0  # never touched
             assert res.footfalls[-1] < 0.0  # landed beyond the obstacle
             clean += 1
     untrained = TrialRunner(c, params_for(c, calibration))

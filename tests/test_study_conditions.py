@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from elegant_mj.config import ConfigError, resolve
-from elegant_mj.controllers import REFLEX_PP, ElegantStepper
+from elegant_mj.controllers import REFLEX, ElegantStepper
 from elegant_mj.controllers import layout as L
 from elegant_mj.controllers.encoder import range_to_strides
 from elegant_mj.controllers.stepper import trial_noise
@@ -35,8 +35,8 @@ def _steps(st, n, foot_down, rng_m=IN_SIGHT):
 
 
 def test_continuous_gate_loads_stm_in_swing_and_stance_gate_does_not():
-    stance = ElegantStepper(_params(gate=L.GATE_STANCE))
-    cont = ElegantStepper(_params(gate=L.GATE_CONTINUOUS))
+    stance = ElegantStepper(_params(gate=L.GATE.stance))
+    cont = ElegantStepper(_params(gate=L.GATE.continuous))
     _steps(stance, 100, foot_down=0)
     _steps(cont, 100, foot_down=0)
     assert not stance.stm.any()
@@ -47,7 +47,7 @@ def test_continuous_gate_loads_stm_in_swing_and_stance_gate_does_not():
 
 
 def test_swing_gate_is_the_mirror_of_stance():
-    st = ElegantStepper(_params(gate=L.GATE_SWING, gate_gain=2.0))
+    st = ElegantStepper(_params(gate=L.GATE.swing, gate_gain=2.0))
     _steps(st, 100, foot_down=1)
     assert not st.stm.any()
     _steps(st, 100, foot_down=0)
@@ -56,10 +56,10 @@ def test_swing_gate_is_the_mirror_of_stance():
 
 def test_phase_pulse_gate_loads_stm_only_during_the_pulse():
     gain = 30.0
-    st = ElegantStepper(_params(gate=L.GATE_PHASE, gate_gain=gain, phase_pulse=0.02))
+    st = ElegantStepper(_params(gate=L.GATE.phase, gate_gain=gain, phase_pulse=0.02))
     loaded, decayed = [], []
     for _ in range(1200):  # 2.4 cycles, foot down throughout (a stance gate would load always)
-        phi = st.s[L.S_PHI]
+        phi = st.s[L.STATE.phi]
         before = st.stm[20]
         _steps(st, 1, foot_down=1)
         (loaded if phi < 0.02 else decayed).append(st.stm[20] - before)
@@ -84,7 +84,7 @@ def test_scaled_gates_match_the_stance_gates_drive(cfg, calibration):
         assert p.gate_gain * open_time == pytest.approx(duty)
         c = resolve(overrides=[f"controller.gate={gate}", "controller.gate_scaled=false"])
         assert params_for(c, calibration).gate_gain == 1.0
-    assert params_for(cfg, calibration).gate == L.GATE_STANCE
+    assert params_for(cfg, calibration).gate == L.GATE.stance
 
 
 def test_no_eligibility_trace_credits_the_stm_at_the_reflex():
@@ -94,7 +94,7 @@ def test_no_eligibility_trace_credits_the_stm_at_the_reflex():
         _steps(st, 300, foot_down=1)  # load cell 20
         _steps(st, 300, foot_down=1, rng_m=0.0525)  # then cell 10
         stm, act = st.stm.copy(), st.act_trace.copy()
-        st.act({"range": 0.0525, "foot_down": 0, "reflex": REFLEX_PP})
+        st.act({"range": 0.0525, "foot_down": 0, "reflex": REFLEX.pp})
         runs[none] = (st.w.copy(), stm, act)
     w, stm, _ = runs[True]
     assert np.allclose(w, stm / np.linalg.norm(stm))
@@ -157,8 +157,8 @@ def test_noisy_trials_repeat_bit_for_bit(cfg, calibration):
         assert np.array_equal(x, y)
     assert not np.array_equal(a[0], a[1])  # each trial draws its own faults
     n = min(len(a[0]), len(clean[0]))
-    seen = clean[0][:n, K.F_CELL] >= 0
-    assert np.mean(a[0][:n, K.F_CELL][seen] == -1) > 0.2  # dropouts among the readings
+    seen = clean[0][:n, K.FRAME.cell] >= 0
+    assert np.mean(a[0][:n, K.FRAME.cell][seen] == -1) > 0.2  # dropouts among the readings
 
 
 @pytest.mark.parametrize("setting", ["controller.gate=pulse", "controller.eligibility=off",

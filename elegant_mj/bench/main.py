@@ -48,9 +48,9 @@ def recorded_controls(cfg: Config, cal: Any, trials: int, first: int) -> list[tu
         d0 = d0_for_trial(cfg, 0, i)
         f = rec.run(d0).frames
         assert f is not None
-        down_before = np.concatenate([[1.0], f[:-1, K.F_DOWN]])
+        down_before = np.concatenate([[1.0], f[:-1, K.FRAME.down]])
         controls = np.zeros((len(f), rec.physics.model.nu))
-        controls[:, rec.physics.muscle_id] = f[:, K.F_LIFT]
+        controls[:, rec.physics.muscle_id] = f[:, K.FRAME.lift]
         controls[:, rec.physics.belt_id] = np.where(down_before > 0, 0.0, -v)
         out.append((d0, controls))
     return out

@@ -42,7 +42,7 @@ def log_episode(logger: Any, record: dict[str, Any], frames: FrameRecorder,
 
 
 class FrameRecorder:
-    """Frames in the batch loop's layout (`kernel.F_*`), every `log_every` steps, so
+    """Frames in the batch loop's layout (`kernel.FRAME`), every `log_every` steps, so
     that a rollout can be logged like a learning trial. Controller fields are filled when the
     policy is the built-in controller, and are 0 otherwise."""
 

@@ -153,13 +153,13 @@ class SteppingBLEnv(SteppingEnv):
         n = c.stm.shape[0]
         out = np.empty(n + 2, dtype=np.float32)
         out[:n] = c.stm
-        out[n] = self.physics.sd[self.physics.idx[S.I_RANGE]]
-        out[n + 1] = c.s[L.S_PHI]
+        out[n] = self.physics.sd[self.physics.idx[S.SENSOR.range]]
+        out[n + 1] = c.s[L.STATE.phi]
         return out
 
     def _info(self, event: int) -> dict[str, Any]:
         info = super()._info(event)
         s = self.controller.s
-        info["bl"] = float(s[L.S_BL])
-        info["cycle"] = int(s[L.S_CYCLE])
+        info["bl"] = float(s[L.STATE.bl])
+        info["cycle"] = int(s[L.STATE.cycle])
         return info

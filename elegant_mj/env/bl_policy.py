@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from elegant_mj.controllers import REFLEX_NAMES, REFLEX_PP
+from elegant_mj.controllers import REFLEX, REFLEX_NAMES
 from elegant_mj.controllers import layout as L
 from elegant_mj.controllers.bln import bln_drive, trace_update
 from elegant_mj.controllers.learning import learn
@@ -45,11 +45,11 @@ class BLNPolicy:
         event was `reflex` (0 at the episode's start)."""
         p = self.p
         if reflex != 0 and self.learn:
-            delta = 1.0 if reflex == REFLEX_PP else -1.0
-            elig = self._last_stm if p[L.P_ELIG_NONE] > 0.0 else self.trace
-            learn(self.w, elig, delta, p[L.P_LEARNING_RATE], p[L.P_EPSILON])
-        trace_update(self.trace, stm, self.w, p[L.P_DT], p[L.P_TAU_ACT],
-                     p[L.P_TRACE_SYNAPSE] > 0.0)
+            delta = 1.0 if reflex == REFLEX.pp else -1.0
+            elig = self._last_stm if p[L.PARAM.eligibility_none] > 0.0 else self.trace
+            learn(self.w, elig, delta, p[L.PARAM.learning_rate], p[L.PARAM.epsilon])
+        trace_update(self.trace, stm, self.w, p[L.PARAM.dt], p[L.PARAM.tau_act],
+                     p[L.PARAM.trace_synapse] > 0.0)
         self._last_stm[:] = stm
         return np.array([bln_drive(self.w, stm)])
 

@@ -12,17 +12,27 @@ policy that answers it with sum_i w_i x_i^STM is the BLN, bit for bit.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 from elegant_mj.controllers import layout as L
 from elegant_mj.controllers._jit import njit
 from elegant_mj.controllers.bln import bln_drive
+from elegant_mj.controllers.layout import numbered
 from elegant_mj.controllers.stepper import controller_drive, controller_sense
 from elegant_mj.env.episode import ended, physics_step
 from elegant_mj.sim import sensing as S
 
-SENSE_D = 0
-"""Slot of the range in strides (-1: nothing in sight) that the last sense computed."""
+
+class SenseSlots(NamedTuple):
+    """What the last sense computed."""
+
+    d: int
+    """Slot of the range in strides (-1: nothing in sight) that the last sense computed."""
+
+
+SENSE = numbered(SenseSlots)
 
 
 @njit
@@ -30,10 +40,10 @@ def sense_now(p: np.ndarray, s: np.ndarray, stm: np.ndarray, trace: np.ndarray,
               w: np.ndarray, noise: np.ndarray, sd: np.ndarray, idx: np.ndarray,
               ts: np.ndarray, reflex: int, sense: np.ndarray) -> None:
     """The controller's first half for the coming step, on the current sensors."""
-    k = int(s[L.S_STEP])
+    k = int(s[L.STATE.step])
     nz = noise[k] if k < noise.shape[0] else 0.0
-    sense[SENSE_D] = controller_sense(p, s, stm, trace, w, sd[idx[S.I_RANGE]], ts[S.TS_DOWN],
-                                      reflex, nz)
+    sense[SENSE.d] = controller_sense(p, s, stm, trace, w, sd[idx[S.SENSOR.range]],
+                                      ts[S.MONITOR.down], reflex, nz)
 
 
 @njit
@@ -51,7 +61,7 @@ def bl_span(step_fn: int, m_ptr: int, d_ptr: int, sd: np.ndarray, ctrl: np.ndarr
     event = 0
     for _ in range(n_max):
         u = bln_drive(frozen, stm) if use_frozen else dbl
-        lift = controller_drive(p, s, u, sense[SENSE_D])
+        lift = controller_drive(p, s, u, sense[SENSE.d])
         r = physics_step(step_fn, m_ptr, d_ptr, sd, ctrl, act_dot, idx, tp, ts, footfalls,
                          reflexes, es, rw, terms, lift, muscle, belt)
         if r != 0:
@@ -59,6 +69,6 @@ def bl_span(step_fn: int, m_ptr: int, d_ptr: int, sd: np.ndarray, ctrl: np.ndarr
         sense_now(p, s, stm, trace, w, noise, sd, idx, ts, r, sense)
         if ended(ts, es):
             break
-        if until_touchdown and ts[S.TS_TOUCHDOWN] > 0.0:
+        if until_touchdown and ts[S.MONITOR.touchdown] > 0.0:
             break
     return event

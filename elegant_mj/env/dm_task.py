@@ -83,7 +83,7 @@ class ElegantSteppingTask(base.Task):
     def before_step(self, action: Any, physics: ElegantPhysics) -> None:
         self._start_monitor(physics)
         physics.set_lift(lift_from(action))
-        physics.gate_belt(self.state.ts[S.TS_DOWN])
+        physics.gate_belt(self.state.ts[S.MONITOR.down])
 
     def after_step(self, physics: ElegantPhysics) -> None:
         self.state.update()
@@ -158,14 +158,14 @@ def observe(sd: np.ndarray, act: np.ndarray, idx: np.ndarray, ts: np.ndarray,
     """Fill `out` (rows in OBSERVATION_KEYS order) from sensordata and what the monitor sensed
     this step (stance, contact force, reflex). Hip angle, velocity and force saturate at their
     sensor ranges (physics.SENSOR_RANGES)."""
-    out[0, 0] = sd[idx[S.I_RANGE]]
-    out[1, 0] = sd[idx[S.I_FOOT_Z]]
-    out[2, 0] = min(max(sd[idx[S.I_Q]], -HIP_ANGLE_RANGE), HIP_ANGLE_RANGE)
-    out[3, 0] = min(max(sd[idx[S.I_QDOT]], -HIP_VELOCITY_RANGE), HIP_VELOCITY_RANGE)
+    out[0, 0] = sd[idx[S.SENSOR.range]]
+    out[1, 0] = sd[idx[S.SENSOR.foot_z]]
+    out[2, 0] = min(max(sd[idx[S.SENSOR.q]], -HIP_ANGLE_RANGE), HIP_ANGLE_RANGE)
+    out[3, 0] = min(max(sd[idx[S.SENSOR.qdot]], -HIP_VELOCITY_RANGE), HIP_VELOCITY_RANGE)
     out[4, 0] = act[0]
-    out[5, 0] = ts[S.TS_DOWN]
-    out[6, 0] = min(ts[S.TS_OBS_FORCE], OBSTACLE_FORCE_RANGE)
-    out[7, 0] = ts[S.TS_REFLEX]
+    out[5, 0] = ts[S.MONITOR.down]
+    out[6, 0] = min(ts[S.MONITOR.obs_force], OBSTACLE_FORCE_RANGE)
+    out[7, 0] = ts[S.MONITOR.reflex]
 
 
 def lift_from(action: Any) -> float:

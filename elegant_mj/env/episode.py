@@ -10,38 +10,51 @@ physics.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from elegant_mj.config import Config
 from elegant_mj.controllers import REFLEX_NAMES
 from elegant_mj.controllers._jit import njit
+from elegant_mj.controllers.layout import numbered
 from elegant_mj.sim import sensing as S
 from elegant_mj.sim.native import MJ_STEP, call_model_data
 
-# Episode state es (beside the monitor's ts).
-ES_AIR_S = 0
-"""Continuous time so far with the leg unsupported (foot off the belt, leg off the obstacle),
-s."""
-ES_FELL = 1
-ES_LAST_TOUCHDOWN = 2
-"""Belt distance (S) at the last touchdown, or at the start."""
-ES_SWING_FREE_S = 3
-ES_FALL_S = 4
-N_ES = 5
 
-# Reward terms, in the order of REWARD_TERMS; the weights w use the same order.
-R_PROGRESS = 0
-R_TOUCH = 1
-R_CONTACT = 2
-R_CLEAR = 3
-R_FAIL = 4
-R_FALL = 5
-R_OVERSWING = 6
-R_TIME = 7
-REWARD_TERMS = ("progress", "touch", "contact", "clear", "fail", "fall", "overswing", "time")
-N_R = len(REWARD_TERMS)
+class EpisodeSlots(NamedTuple):
+    """Episode state es (beside the monitor's ts)."""
+
+    air_s: int
+    """Continuous time so far with the leg unsupported (foot off the belt, leg off the obstacle),
+    s."""
+    fell: int
+    last_touchdown: int
+    """Belt distance (S) at the last touchdown, or at the start."""
+    swing_free_s: int
+    fall_s: int
+
+
+EPISODE = numbered(EpisodeSlots)
+N_ES = len(EPISODE)
+
+
+class RewardSlots(NamedTuple):
+    """Reward terms; the weights w use the same order."""
+
+    progress: int
+    touch: int
+    contact: int
+    clear: int
+    fail: int
+    fall: int
+    overswing: int
+    time: int
+
+
+REWARD = numbered(RewardSlots)
+REWARD_TERMS = REWARD._fields
+N_R = len(REWARD)
 
 OUTCOMES = (*S.OUTCOME_NAMES, "fell")
 
@@ -55,7 +68,7 @@ def reward_weights(cfg: Config) -> np.ndarray:
 
 @njit
 def ended(ts: np.ndarray, es: np.ndarray) -> bool:
-    return ts[S.TS_OUTCOME] != S.OUTCOME_RUNNING or es[ES_FELL] > 0.0
+    return ts[S.MONITOR.outcome] != S.OUTCOME.running or es[EPISODE.fell] > 0.0
 
 
 @njit
@@ -63,9 +76,9 @@ def episode_start(ts: np.ndarray, es: np.ndarray, sd: np.ndarray, idx: np.ndarra
                   tp: np.ndarray) -> None:
     """After the reset's forward pass: the monitor's start and the RL task's own state."""
     S.monitor_reset(ts, sd, idx, tp)
-    es[ES_AIR_S] = 0.0
-    es[ES_FELL] = 0.0
-    es[ES_LAST_TOUCHDOWN] = ts[S.TS_DIST]
+    es[EPISODE.air_s] = 0.0
+    es[EPISODE.fell] = 0.0
+    es[EPISODE.last_touchdown] = ts[S.MONITOR.dist]
 
 
 @njit
@@ -75,31 +88,31 @@ def episode_update(sd: np.ndarray, act_dot: np.ndarray, idx: np.ndarray, tp: np.
     """Bookkeeping after one physics step; adds this step's reward terms to `terms` and
     returns the step's reflex event (0, pp or pe)."""
     reflex = S.monitor_step(sd, act_dot, idx, tp, ts, footfalls, reflexes)
-    dt = tp[S.TP_DT]
-    if ts[S.TS_DOWN] > 0.0 or ts[S.TS_OBS_FOUND] > 0.0:
+    dt = tp[S.TRIAL_PARAM.dt]
+    if ts[S.MONITOR.down] > 0.0 or ts[S.MONITOR.obs_found] > 0.0:
         # Supported: by the belt, or by the obstacle (the stall rule bounds that).
-        es[ES_AIR_S] = 0.0
+        es[EPISODE.air_s] = 0.0
     else:
-        es[ES_AIR_S] += dt
-    if ts[S.TS_TOUCHDOWN] > 0.0:
+        es[EPISODE.air_s] += dt
+    if ts[S.MONITOR.touchdown] > 0.0:
         # The belt only moves in swing, so this is the length of the step that just landed.
-        terms[R_PROGRESS] += w[R_PROGRESS] * (es[ES_LAST_TOUCHDOWN] - ts[S.TS_DIST]) \
-            * tp[S.TP_STRIDE_M]
-        es[ES_LAST_TOUCHDOWN] = ts[S.TS_DIST]
+        gain = es[EPISODE.last_touchdown] - ts[S.MONITOR.dist]
+        terms[REWARD.progress] += w[REWARD.progress] * gain * tp[S.TRIAL_PARAM.stride_m]
+        es[EPISODE.last_touchdown] = ts[S.MONITOR.dist]
     if reflex != 0:
-        terms[R_TOUCH] -= w[R_TOUCH]
-    terms[R_CONTACT] -= w[R_CONTACT] * ts[S.TS_OBS_FORCE] * dt
-    if es[ES_AIR_S] > es[ES_SWING_FREE_S] + 0.5 * dt:
-        terms[R_OVERSWING] -= w[R_OVERSWING] * dt
-    terms[R_TIME] -= w[R_TIME] * dt
-    outcome = ts[S.TS_OUTCOME]
-    if outcome == S.OUTCOME_CLEARED:
-        terms[R_CLEAR] += w[R_CLEAR]
-    elif outcome == S.OUTCOME_FAILED:
-        terms[R_FAIL] -= w[R_FAIL]
-    elif outcome == S.OUTCOME_RUNNING and es[ES_AIR_S] >= es[ES_FALL_S] - 0.5 * dt:
-        es[ES_FELL] = 1.0
-        terms[R_FALL] -= w[R_FALL]
+        terms[REWARD.touch] -= w[REWARD.touch]
+    terms[REWARD.contact] -= w[REWARD.contact] * ts[S.MONITOR.obs_force] * dt
+    if es[EPISODE.air_s] > es[EPISODE.swing_free_s] + 0.5 * dt:
+        terms[REWARD.overswing] -= w[REWARD.overswing] * dt
+    terms[REWARD.time] -= w[REWARD.time] * dt
+    outcome = ts[S.MONITOR.outcome]
+    if outcome == S.OUTCOME.cleared:
+        terms[REWARD.clear] += w[REWARD.clear]
+    elif outcome == S.OUTCOME.failed:
+        terms[REWARD.fail] -= w[REWARD.fail]
+    elif outcome == S.OUTCOME.running and es[EPISODE.air_s] >= es[EPISODE.fall_s] - 0.5 * dt:
+        es[EPISODE.fell] = 1.0
+        terms[REWARD.fall] -= w[REWARD.fall]
     return reflex
 
 
@@ -111,7 +124,7 @@ def physics_step(step_fn: int, m_ptr: int, d_ptr: int, sd: np.ndarray, ctrl: np.
     """One physics step at `lift`, in the batch loop's order: set Lift, gate the belt,
     `mj_step`, then the monitor and reward (`episode_update`); returns the reflex event."""
     ctrl[muscle] = lift
-    ctrl[belt] = S.belt_command(ts[S.TS_DOWN], tp)
+    ctrl[belt] = S.belt_command(ts[S.MONITOR.down], tp)
     call_model_data(step_fn, m_ptr, d_ptr)
     return episode_update(sd, act_dot, idx, tp, ts, footfalls, reflexes, es, w, terms)
 
@@ -142,9 +155,9 @@ class Episode:
         self.ts = np.zeros(S.N_TS)
         self.es = np.zeros(N_ES)
         period = cfg.controller.period
-        self.es[ES_SWING_FREE_S] = cfg.env.swing_free_cycles * period
-        self.es[ES_FALL_S] = cfg.env.fall_cycles * period
-        self.limits = self.es[ES_SWING_FREE_S:].copy()
+        self.es[EPISODE.swing_free_s] = cfg.env.swing_free_cycles * period
+        self.es[EPISODE.fall_s] = cfg.env.fall_cycles * period
+        self.limits = self.es[EPISODE.swing_free_s:].copy()
         self.footfalls = np.zeros(S.MAX_FOOTFALLS)
         self.reflexes = np.zeros((S.MAX_REFLEXES, 3))
         self.w = reward_weights(cfg)
@@ -159,7 +172,7 @@ class Episode:
         """Call once the reset's forward pass has run (the sensors are valid)."""
         ph = self.physics
         self.d0 = float(d0)
-        self.es[ES_SWING_FREE_S:] = self.limits
+        self.es[EPISODE.swing_free_s:] = self.limits
         episode_start(self.ts, self.es, ph.sd, ph.idx, ph.tp)
         self.terms[:] = 0.0
         self.totals[:] = 0.0
@@ -190,9 +203,9 @@ class Episode:
 
     @property
     def outcome(self) -> str:
-        if self.es[ES_FELL] > 0.0:
+        if self.es[EPISODE.fell] > 0.0:
             return "fell"
-        return S.OUTCOME_NAMES[int(self.ts[S.TS_OUTCOME])]
+        return S.OUTCOME_NAMES[int(self.ts[S.MONITOR.outcome])]
 
     @property
     def truncated(self) -> bool:
@@ -201,7 +214,7 @@ class Episode:
 
     @property
     def steps(self) -> int:
-        return int(self.ts[S.TS_STEP])
+        return int(self.ts[S.MONITOR.step])
 
     @property
     def episode_return(self) -> float:
@@ -219,12 +232,12 @@ class Episode:
 
     def footfalls_list(self) -> list[float]:
         """Touchdowns so far, signed distance from the foot to the near face, S."""
-        n = min(int(self.ts[S.TS_N_FOOTFALLS]), S.MAX_FOOTFALLS)
+        n = min(int(self.ts[S.MONITOR.n_footfalls]), S.MAX_FOOTFALLS)
         return [float(x) for x in self.footfalls[:n]]
 
     def reflexes_list(self) -> list[dict[str, Any]]:
         """Reflex events so far, in the format of `trials.jsonl`."""
-        n = min(int(self.ts[S.TS_N_REFLEX]), S.MAX_REFLEXES)
+        n = min(int(self.ts[S.MONITOR.n_reflex]), S.MAX_REFLEXES)
         return [{"kind": REFLEX_NAMES[int(r[0])], "t": round(float(r[1]), 6),
                  "cycle": int(r[2])} for r in self.reflexes[:n]]
 
@@ -233,6 +246,6 @@ class Episode:
         reflexes = self.reflexes_list()
         return {"episode": episode, "d0": self.d0, "outcome": self.outcome,
                 "return": self.episode_return, "steps": self.steps,
-                "sim_time_s": round(float(self.ts[S.TS_T]), 6), "error": bool(reflexes),
+                "sim_time_s": round(float(self.ts[S.MONITOR.t]), 6), "error": bool(reflexes),
                 "reflexes": reflexes, "footfalls": self.footfalls_list(),
                 "reward_terms": self.total_terms()}

@@ -179,7 +179,7 @@ class SteppingEnv(gym.Env[np.ndarray, np.ndarray]):
 
     def _info(self, event: int) -> dict[str, Any]:
         ep = self.episode
-        n_reflexes = int(ep.ts[S.TS_N_REFLEX])
+        n_reflexes = int(ep.ts[S.MONITOR.n_reflex])
         return {"outcome": ep.outcome, "d0": ep.d0, "reflex": REFLEX_NAMES[event],
                 "reflexes": n_reflexes, "error": n_reflexes > 0, "physics_steps": ep.steps,
                 "physics_steps_this_step": self._last_steps, "reward_terms": ep.step_terms()}

@@ -24,7 +24,7 @@ from gymnasium.vector.utils import batch_space
 
 from elegant_mj.env import vector_step as V
 from elegant_mj.env.bl_env import SteppingBLEnv
-from elegant_mj.env.episode import ES_FELL
+from elegant_mj.env.episode import EPISODE
 from elegant_mj.env.gym_env import SteppingEnv
 from elegant_mj.errors import ArgumentError, ConfigError, SimulationError
 from elegant_mj.sim import sensing as S
@@ -183,7 +183,8 @@ class SteppingVectorEnv(VectorEnv):
         term = np.zeros(self.num_envs, dtype=np.bool_)
         trunc = np.zeros(self.num_envs, dtype=np.bool_)
         infos: dict[str, Any] = {}
-        done = (self._ts[:, S.TS_OUTCOME] != S.OUTCOME_RUNNING) | (self._es[:, ES_FELL] > 0.0)
+        done = ((self._ts[:, S.MONITOR.outcome] != S.OUTCOME.running)
+                | (self._es[:, EPISODE.fell] > 0.0))
         for i in np.flatnonzero(done):
             env = self.envs[i]
             ep = env.episode

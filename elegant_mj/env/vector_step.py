@@ -10,48 +10,64 @@ call here against 10 us per physics step.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from numba import carray
 
 from elegant_mj.controllers import layout as L
 from elegant_mj.controllers._jit import njit
+from elegant_mj.controllers.layout import numbered
 from elegant_mj.env.bl_span import bl_span
 from elegant_mj.env.dm_task import observe
 from elegant_mj.env.episode import control_step
 from elegant_mj.sim import sensing as S
 from elegant_mj.sim.native import f64_pointer, i32_pointer
 
-# Columns of the per-leg address table.
-PTR_M = 0
-PTR_D = 1
-PTR_SD = 2
-PTR_CTRL = 3
-PTR_ACT_DOT = 4
-PTR_ACT = 5
-PTR_QPOS = 6
-PTR_QVEL = 7
-PTR_WARN = 8
-N_PTR = 9
-# Sizes shared by the legs (one model).
-SZ_SENSOR = 0
-SZ_NU = 1
-SZ_NA = 2
-SZ_NQ = 3
-SZ_NV = 4
-SZ_NWARN = 5
-N_SZ = 6
+
+class PtrSlots(NamedTuple):
+    """Columns of the per-leg address table."""
+
+    m: int
+    d: int
+    sd: int
+    ctrl: int
+    act_dot: int
+    act: int
+    qpos: int
+    qvel: int
+    warn: int
+
+
+PTR = numbered(PtrSlots)
+N_PTR = len(PTR)
+
+
+class SizeSlots(NamedTuple):
+    """Sizes shared by the legs (one model)."""
+
+    sensor: int
+    nu: int
+    na: int
+    nq: int
+    nv: int
+    nwarn: int
+
+
+SIZE = numbered(SizeSlots)
+N_SZ = len(SIZE)
 
 
 @njit
 def unstable(ptr: np.ndarray, sizes: np.ndarray, warn_ids: np.ndarray) -> bool:
     """`LegPhysics.diverged()` in compiled code: an instability warning was counted, or the
     state is not finite. MjData's warning counters are (lastinfo, number) int32 pairs."""
-    warn = carray(i32_pointer(ptr[PTR_WARN]), (2 * sizes[SZ_NWARN],))
+    warn = carray(i32_pointer(ptr[PTR.warn]), (2 * sizes[SIZE.nwarn],))
     for w in warn_ids:
         if warn[2 * w] > 0:
             return True
-    qpos = carray(f64_pointer(ptr[PTR_QPOS]), (sizes[SZ_NQ],))
-    qvel = carray(f64_pointer(ptr[PTR_QVEL]), (sizes[SZ_NV],))
+    qpos = carray(f64_pointer(ptr[PTR.qpos]), (sizes[SIZE.nq],))
+    qvel = carray(f64_pointer(ptr[PTR.qvel]), (sizes[SIZE.nv],))
     for x in qpos:
         if not np.isfinite(x):
             return True
@@ -71,16 +87,16 @@ def lift_vector_step(step_fn: int, ptrs: np.ndarray, sizes: np.ndarray, idx: np.
     """Every leg: `n_sub` physics steps at its Lift (Stepping-v0), then its observation."""
     for i in range(ptrs.shape[0]):
         p = ptrs[i]
-        sd = carray(f64_pointer(p[PTR_SD]), (sizes[SZ_SENSOR],))
-        ctrl = carray(f64_pointer(p[PTR_CTRL]), (sizes[SZ_NU],))
-        act_dot = carray(f64_pointer(p[PTR_ACT_DOT]), (sizes[SZ_NA],))
-        act = carray(f64_pointer(p[PTR_ACT]), (sizes[SZ_NA],))
+        sd = carray(f64_pointer(p[PTR.sd]), (sizes[SIZE.sensor],))
+        ctrl = carray(f64_pointer(p[PTR.ctrl]), (sizes[SIZE.nu],))
+        act_dot = carray(f64_pointer(p[PTR.act_dot]), (sizes[SIZE.na],))
+        act = carray(f64_pointer(p[PTR.act]), (sizes[SIZE.na],))
         terms[i, :] = 0.0
-        s0 = ts[i, S.TS_STEP]
-        events[i] = control_step(step_fn, p[PTR_M], p[PTR_D], sd, ctrl, act_dot, idx, tp[i],
+        s0 = ts[i, S.MONITOR.step]
+        events[i] = control_step(step_fn, p[PTR.m], p[PTR.d], sd, ctrl, act_dot, idx, tp[i],
                                  ts[i], ff[i], rf[i], es[i], rw, terms[i], lifts[i], n_sub,
                                  muscle, belt)
-        steps[i] = ts[i, S.TS_STEP] - s0
+        steps[i] = ts[i, S.MONITOR.step] - s0
         bad[i] = unstable(p, sizes, warn_ids)
         observe(sd, act, idx, ts[i], obs[i])
 
@@ -99,17 +115,17 @@ def bl_vector_step(step_fn: int, ptrs: np.ndarray, sizes: np.ndarray, idx: np.nd
     n = stm.shape[1]
     for i in range(ptrs.shape[0]):
         p = ptrs[i]
-        sd = carray(f64_pointer(p[PTR_SD]), (sizes[SZ_SENSOR],))
-        ctrl = carray(f64_pointer(p[PTR_CTRL]), (sizes[SZ_NU],))
-        act_dot = carray(f64_pointer(p[PTR_ACT_DOT]), (sizes[SZ_NA],))
+        sd = carray(f64_pointer(p[PTR.sd]), (sizes[SIZE.sensor],))
+        ctrl = carray(f64_pointer(p[PTR.ctrl]), (sizes[SIZE.nu],))
+        act_dot = carray(f64_pointer(p[PTR.act_dot]), (sizes[SIZE.na],))
         terms[i, :] = 0.0
-        s0 = ts[i, S.TS_STEP]
-        events[i] = bl_span(step_fn, p[PTR_M], p[PTR_D], sd, ctrl, act_dot, idx, tp[i], ts[i],
+        s0 = ts[i, S.MONITOR.step]
+        events[i] = bl_span(step_fn, p[PTR.m], p[PTR.d], sd, ctrl, act_dot, idx, tp[i], ts[i],
                             ff[i], rf[i], es[i], rw, terms[i], prm, s[i], stm[i], trace[i],
                             w[i], noise[i], sense[i], dbls[i], n_max, until_touchdown,
                             muscle, belt, w[i], False)
-        steps[i] = ts[i, S.TS_STEP] - s0
+        steps[i] = ts[i, S.MONITOR.step] - s0
         bad[i] = unstable(p, sizes, warn_ids)
         obs[i, :n] = stm[i]
-        obs[i, n] = sd[idx[S.I_RANGE]]
-        obs[i, n + 1] = s[i, L.S_PHI]
+        obs[i, n] = sd[idx[S.SENSOR.range]]
+        obs[i, n + 1] = s[i, L.STATE.phi]

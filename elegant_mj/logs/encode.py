@@ -97,35 +97,36 @@ class FrameEncoder:
         return self.template.fill(len(frames), v)
 
     def _tf(self, v: dict[str, Any], frames: np.ndarray) -> None:
-        for child, angle in (("thigh", frames[:, K.F_Q]), ("shank", frames[:, K.F_KNEE])):
+        for child, angle in (("thigh", frames[:, K.FRAME.q]), ("shank", frames[:, K.FRAME.knee])):
             v[f"tf:{child}.qy"] = -np.sin(angle / 2)
             v[f"tf:{child}.qw"] = np.cos(angle / 2)
-        v["tf:belt.x"] = self.geom.belt[0] + frames[:, K.F_BELT_X]
-        rng = frames[:, K.F_RANGE]
+        v["tf:belt.x"] = self.geom.belt[0] + frames[:, K.FRAME.belt_x]
+        rng = frames[:, K.FRAME.range]
         v["tf:range_hit.x"] = self.geom.eye[0] + np.where(rng >= 0.0, rng, 0.0)
 
     def _state(self, v: dict[str, Any], trial: int, frames: np.ndarray) -> None:
-        v["state:t"] = frames[:, K.F_TIME]
+        v["state:t"] = frames[:, K.FRAME.time]
         v["state:trial"] = trial
-        for name, col in (("q", K.F_Q), ("qdot", K.F_QDOT), ("knee", K.F_KNEE),
-                          ("flex", K.F_FLEX), ("foot_z", K.F_FOOT_Z), ("belt_x", K.F_BELT_X),
-                          ("belt_v", K.F_BELT_V), ("range", K.F_RANGE), ("distance", K.F_DIST),
-                          ("obstacle_force", K.F_OBS_FORCE)):
+        for name, col in (("q", K.FRAME.q), ("qdot", K.FRAME.qdot), ("knee", K.FRAME.knee),
+                          ("flex", K.FRAME.flex), ("foot_z", K.FRAME.foot_z),
+                          ("belt_x", K.FRAME.belt_x), ("belt_v", K.FRAME.belt_v),
+                          ("range", K.FRAME.range), ("distance", K.FRAME.dist),
+                          ("obstacle_force", K.FRAME.obs_force)):
             v[f"state:{name}"] = frames[:, col]
-        v["state:H"] = frames[:, K.F_FOOT_Z] / self.geom.unit_m
-        v["state:foot_down"] = frames[:, K.F_DOWN] > 0.5
-        v["state:obstacle_contact"] = frames[:, K.F_OBS_FOUND] > 0.5
+        v["state:H"] = frames[:, K.FRAME.foot_z] / self.geom.unit_m
+        v["state:foot_down"] = frames[:, K.FRAME.down] > 0.5
+        v["state:obstacle_contact"] = frames[:, K.FRAME.obs_found] > 0.5
 
     def _controller(self, v: dict[str, Any], trial: int, frames: np.ndarray) -> None:
-        t = frames[:, K.F_TIME]
+        t = frames[:, K.FRAME.time]
         cycles = np.floor(t / self.period + 1e-9)
         v["ctrl:t"] = t
         v["ctrl:trial"] = trial
         v["ctrl:cycle"] = cycles
         v["ctrl:phi"] = np.clip(t / self.period - cycles, 0.0, 1.0)  # t accumulates rounding
-        for name, col in (("lift", K.F_LIFT), ("phase", K.F_PHASE), ("bl", K.F_BL),
-                          ("dbl", K.F_DBL)):
+        for name, col in (("lift", K.FRAME.lift), ("phase", K.FRAME.phase), ("bl", K.FRAME.bl),
+                          ("dbl", K.FRAME.dbl)):
             v[f"ctrl:{name}"] = frames[:, col]
-        v["ctrl:cell"] = np.nan_to_num(frames[:, K.F_CELL], nan=-1.0)
-        v["ctrl:lift_reflex"] = frames[:, K.F_LIFT_REFLEX] > 0.5
-        v["ctrl:pp_active"] = frames[:, K.F_PP] > 0.5
+        v["ctrl:cell"] = np.nan_to_num(frames[:, K.FRAME.cell], nan=-1.0)
+        v["ctrl:lift_reflex"] = frames[:, K.FRAME.lift_reflex] > 0.5
+        v["ctrl:pp_active"] = frames[:, K.FRAME.pp] > 0.5

@@ -164,10 +164,10 @@ def reflex_log(kind: str, trial: int, cycle: int, t: float, time_ns: int) -> byt
 
 
 def reflexes_from_frames(frames: np.ndarray, period: float) -> list[dict[str, Any]]:
-    """Reflex events in the frames' F_REFLEX column: complete only for undecimated frames."""
+    """Reflex events in the frames' FRAME.reflex column: complete only for undecimated frames."""
     out = []
-    for row in frames[frames[:, K.F_REFLEX] > 0]:
-        t = float(row[K.F_TIME])
-        out.append({"kind": L.REFLEX_NAMES[int(row[K.F_REFLEX])], "t": round(t, 6),
+    for row in frames[frames[:, K.FRAME.reflex] > 0]:
+        t = float(row[K.FRAME.time])
+        out.append({"kind": L.REFLEX_NAMES[int(row[K.FRAME.reflex])], "t": round(t, 6),
                     "cycle": math.floor(t / period + 1e-9)})
     return out

@@ -217,10 +217,10 @@ class McapRunLogger:
                 kind: str = "trial", course: Any = None) -> None:
         """Log one trial or episode.
 
-        frames: (n, kernel.N_FIELDS) float array in the kernel's frame layout, times (F_TIME)
+        frames: (n, kernel.N_FIELDS) float array in the kernel's frame layout, times (FRAME.time)
             in s since the episode started; None or empty logs only the markers.
         reflexes: [{"kind": "pp"|"pe", "t": s, "cycle": int}]; None reads them from the
-            frames' F_REFLEX column (complete only if every physics step is a frame).
+            frames' FRAME.reflex column (complete only if every physics step is a frame).
         weights: logged on /weights at the episode's end if they changed.
         summary: extra fields for the /trial end message (e.g. `TrialResult.record()`).
         duration_s: the episode's simulated length; default: the last frame's time.
@@ -236,8 +236,8 @@ class McapRunLogger:
         if reflexes is None:
             reflexes = reflexes_from_frames(f, self._encoder.period)
         start = self._next_ns
-        frame_ns = start + np.round(f[:, K.F_TIME] * 1e9).astype(np.int64)
-        length = duration_s if duration_s is not None else (f[-1, K.F_TIME] if len(f) else 0.0)
+        frame_ns = start + np.round(f[:, K.FRAME.time] * 1e9).astype(np.int64)
+        length = duration_s if duration_s is not None else (f[-1, K.FRAME.time] if len(f) else 0.0)
         end = max(start + _ns(length), int(frame_ns[-1]) if len(f) else start)
         errors = self._errors + int(bool(reflexes))
         record = self._end_record(index, kind, summary or {}, reflexes, start, end, errors)

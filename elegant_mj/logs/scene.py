@@ -218,8 +218,8 @@ class LegGeometry:
 # ---- what the scene shows, frame by frame -------------------------------------------------------
 def foot_x(geom: LegGeometry, frames: np.ndarray) -> np.ndarray:
     """World x of the foot site: hinges about -y turn local -z toward +x."""
-    q = frames[:, K.F_Q]
-    a2 = q + frames[:, K.F_KNEE]
+    q = frames[:, K.FRAME.q]
+    a2 = q + frames[:, K.FRAME.knee]
     return (geom.hip[0] - geom.knee[2] * np.sin(q) - geom.foot[2] * np.sin(a2)
             + geom.knee[0] * np.cos(q) + geom.foot[0] * np.cos(a2))
 
@@ -227,11 +227,11 @@ def foot_x(geom: LegGeometry, frames: np.ndarray) -> np.ndarray:
 def touched_obstacle(geom: LegGeometry, frames: np.ndarray) -> np.ndarray:
     """Index of the obstacle being touched per frame, or -1. The contact sensors report all
     obstacles together, so contact goes to the obstacle nearest the foot."""
-    found = frames[:, K.F_OBS_FOUND] > 0.5
+    found = frames[:, K.FRAME.obs_found] > 0.5
     out = np.full(len(frames), -1, np.int64)
     if not geom.obstacles:
         return out
-    x = (foot_x(geom, frames) - geom.belt[0] - frames[:, K.F_BELT_X])[:, None]
+    x = (foot_x(geom, frames) - geom.belt[0] - frames[:, K.FRAME.belt_x])[:, None]
     lo = np.array([o[1] for o in geom.obstacles])[None, :]
     hi = np.array([o[2] for o in geom.obstacles])[None, :]
     gap = np.maximum(np.maximum(lo - x, x - hi), 0.0)
@@ -243,8 +243,8 @@ def touched_obstacle(geom: LegGeometry, frames: np.ndarray) -> np.ndarray:
 def scene_keys(geom: LegGeometry, frames: np.ndarray) -> np.ndarray:
     """An integer per frame naming what the scene shows: stance, something in sight, and which
     obstacle is touched. /scene is sent where it changes."""
-    stance = (frames[:, K.F_DOWN] > 0.5).astype(np.int64)
-    sight = (frames[:, K.F_RANGE] >= 0.0).astype(np.int64)
+    stance = (frames[:, K.FRAME.down] > 0.5).astype(np.int64)
+    sight = (frames[:, K.FRAME.range] >= 0.0).astype(np.int64)
     return stance + 2 * sight + 4 * (touched_obstacle(geom, frames) + 1)
 
 

@@ -91,8 +91,8 @@ class _Swing:
         r.stepper.p[:] = r.stepper.params.vector()
         f = r.run(0.0).frames
         assert f is not None
-        late = f[f[:, K.F_TIME] >= (SETTLE_CYCLES - 1) * self.cfg.controller.period]
-        return float(late[:, K.F_FOOT_Z].max()) / self.cfg.model.unit_length
+        late = f[f[:, K.FRAME.time] >= (SETTLE_CYCLES - 1) * self.cfg.controller.period]
+        return float(late[:, K.FRAME.foot_z].max()) / self.cfg.model.unit_length
 
 
 def _bisect_amp(swing: _Swing, target_u: float, notes: list[str]) -> float:
@@ -125,8 +125,8 @@ def measure_stride(cfg: Config, amp: float) -> tuple[float, float]:
     period = cfg.controller.period
     xs = []
     for c in range(SETTLE_CYCLES, CALIBRATION_CYCLES):
-        i = np.searchsorted(f[:, K.F_TIME], c * period - 1e-9)
-        xs.append(f[min(i, len(f) - 1), K.F_BELT_X])
+        i = np.searchsorted(f[:, K.FRAME.time], c * period - 1e-9)
+        xs.append(f[min(i, len(f) - 1), K.FRAME.belt_x])
     travel = -np.diff(np.array(xs))
     return float(travel.mean()), float(travel.std())
 

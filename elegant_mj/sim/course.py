@@ -152,7 +152,7 @@ def place(physics: Any, course: Course) -> None:
     first near face, the last far face and the timeout. Call before `reset_trial`."""
     m = physics.model
     cfg = physics.cfg
-    n_boxes = int(physics.idx[S.I_N_OBS])
+    n_boxes = int(physics.idx[S.SENSOR.n_obs])
     stride = physics.stride_m
     placed = boxes(cfg, course, stride, n_boxes)
     for j, (half, pos, shown) in enumerate(placed):
@@ -168,7 +168,7 @@ def place(physics: Any, course: Course) -> None:
     physics.near_local_m = x0
     physics.far_local_m = x0 + course.far_s[-1] * stride
     physics.set_stride(stride)
-    physics.tp[S.TP_TIMEOUT_S] = timeout_s(cfg, course.length_s)
+    physics.tp[S.TRIAL_PARAM.timeout_s] = timeout_s(cfg, course.length_s)
 
 
 def per_obstacle(course: Course, footfalls: list[float],

@@ -33,8 +33,8 @@ def stance_fraction(cfg: Config, amp: float) -> float:
         runner.context = "on the obstacle-free belt (measuring the stance gate's duty)"
         f = runner.run(0.0).frames
         assert f is not None
-        late = f[f[:, K.F_TIME] > SETTLE * cfg.controller.period]
-        _cache[key] = float(np.mean(late[:, K.F_DOWN]))
+        late = f[f[:, K.FRAME.time] > SETTLE * cfg.controller.period]
+        _cache[key] = float(np.mean(late[:, K.FRAME.down]))
     return _cache[key]
 
 

@@ -11,62 +11,82 @@ Nothing is skipped between physics steps: the controller runs every step with dt
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
 from elegant_mj.controllers import layout as L
 from elegant_mj.controllers._jit import njit
+from elegant_mj.controllers.layout import numbered
 from elegant_mj.controllers.stepper import controller_step
 from elegant_mj.sim import sensing as S
 from elegant_mj.sim.native import call_model_data
 
-# Fields of one logged frame (every `log_every` physics steps).
-F_TIME = 0
-F_Q = 1
-F_QDOT = 2
-F_FLEX = 3
-F_FOOT_Z = 4
-F_DOWN = 5
-F_BELT_X = 6
-F_BELT_V = 7
-F_RANGE = 8
-F_LIFT = 9
-F_PHASE = 10
-F_BL = 11
-F_DBL = 12
-F_CELL = 13
-F_LIFT_REFLEX = 14
-F_OBS_FORCE = 15
-F_OBS_FOUND = 16
-F_DIST = 17
-F_PP = 18
-F_KNEE = 19
-F_REFLEX = 20
-N_FIELDS = 21
 
-# Per-cycle record: the burst length that cycle used, Delta bl at its burst end, belt x at the
-# cycle's end.
-C_BL = 0
-C_DBL = 1
-C_BELT_X = 2
-N_CYCLE_FIELDS = 3
+class FrameSlots(NamedTuple):
+    """Fields of one logged frame (every `log_every` physics steps)."""
 
-# Where a trial's loop ended (`loop_end`), shared by both worlds' loops.
-E_END = 0
-"""Step at which the outcome left "running" (-1 before)."""
-E_LIMIT = 1
-"""Steps to run: max_steps, then the end plus the steps walked on after it."""
-E_N_FOOTFALLS = 2
-E_N_REFLEX = 3
-E_OUTCOME = 4
-N_E = 5
+    time: int
+    q: int
+    qdot: int
+    flex: int
+    foot_z: int
+    down: int
+    belt_x: int
+    belt_v: int
+    range: int
+    lift: int
+    phase: int
+    bl: int
+    dbl: int
+    cell: int
+    lift_reflex: int
+    obs_force: int
+    obs_found: int
+    dist: int
+    pp: int
+    knee: int
+    reflex: int
+
+
+FRAME = numbered(FrameSlots)
+N_FIELDS = len(FRAME)
+
+
+class CycleSlots(NamedTuple):
+    """Per-cycle record: the burst length that cycle used, Delta bl at its burst end, belt x at
+    the cycle's end."""
+
+    bl: int
+    dbl: int
+    belt_x: int
+
+
+CYCLE = numbered(CycleSlots)
+N_CYCLE_FIELDS = len(CYCLE)
+
+
+class EndSlots(NamedTuple):
+    """Where a trial's loop ended (`loop_end`), shared by both worlds' loops."""
+
+    step: int
+    """Step at which the outcome left "running" (-1 before)."""
+    limit: int
+    """Steps to run: max_steps, then the end plus the steps walked on after it."""
+    n_footfalls: int
+    n_reflex: int
+    outcome: int
+
+
+END = numbered(EndSlots)
+N_E = len(END)
 
 
 @njit
 def loop_end(max_steps: int) -> np.ndarray:
     e = np.zeros(N_E)
-    e[E_END] = -1.0
-    e[E_LIMIT] = max_steps
+    e[END.step] = -1.0
+    e[END.limit] = max_steps
     return e
 
 
@@ -75,22 +95,22 @@ def note_end(e: np.ndarray, k: int, extra_steps: int, n_ff: float, n_rf: float,
              outcome: float) -> None:
     """After step k: when the outcome first leaves "running", keep the counts and outcome
     of the end, and walk on `extra_steps` more (for figures of what follows)."""
-    if e[E_END] < 0 and outcome != S.OUTCOME_RUNNING:
-        e[E_END] = k
-        e[E_LIMIT] = k + extra_steps
-        e[E_N_FOOTFALLS] = n_ff
-        e[E_N_REFLEX] = n_rf
-        e[E_OUTCOME] = outcome
+    if e[END.step] < 0 and outcome != S.OUTCOME.running:
+        e[END.step] = k
+        e[END.limit] = k + extra_steps
+        e[END.n_footfalls] = n_ff
+        e[END.n_reflex] = n_rf
+        e[END.outcome] = outcome
 
 
 @njit
 def close_end(e: np.ndarray, k: int, n_ff: float, n_rf: float, outcome: float) -> float:
     """After the loop: the end is step k if the trial never ended (max_steps, or a non-finite
     state); returns the trial's outcome (a divergence after the end still counts)."""
-    if e[E_END] < 0:
+    if e[END.step] < 0:
         note_end(e, k, 0, n_ff, n_rf, outcome)
-        e[E_END] = k
-    return e[E_OUTCOME] if outcome >= 0.0 else outcome
+        e[END.step] = k
+    return e[END.outcome] if outcome >= 0.0 else outcome
 
 
 @njit
@@ -98,9 +118,9 @@ def record_cycle(cycles: np.ndarray, n: int, s: np.ndarray, belt_x: float) -> in
     """Cycle n's row, if there is room: its burst length (bl while its burst is still on),
     Delta bl at the burst's end and the belt position; returns n + 1."""
     if n < cycles.shape[0]:
-        cycles[n, C_BL] = s[L.S_BURST_LEN] if s[L.S_BURST_LEN] >= 0 else s[L.S_BL]
-        cycles[n, C_DBL] = s[L.S_BURST_DBL]
-        cycles[n, C_BELT_X] = belt_x
+        cycles[n, CYCLE.bl] = s[L.STATE.burst_len] if s[L.STATE.burst_len] >= 0 else s[L.STATE.bl]
+        cycles[n, CYCLE.dbl] = s[L.STATE.burst_dbl]
+        cycles[n, CYCLE.belt_x] = belt_x
     return n + 1
 
 
@@ -109,32 +129,32 @@ def write_frame(f: np.ndarray, sd: np.ndarray, act: np.ndarray, qpos: np.ndarray
                 idx: np.ndarray, ts: np.ndarray, knee_adr: int, lift: float) -> None:
     """One logged frame's physics and monitor fields, after a physics step and `monitor_step`.
     The batch loop and the dm_control rollout recorder both write frames with it."""
-    f[F_TIME] = ts[S.TS_T]
-    f[F_Q] = sd[idx[S.I_Q]]
-    f[F_QDOT] = sd[idx[S.I_QDOT]]
-    f[F_FLEX] = act[0]
-    f[F_FOOT_Z] = sd[idx[S.I_FOOT_Z]]
-    f[F_DOWN] = ts[S.TS_DOWN]
-    f[F_BELT_X] = sd[idx[S.I_BELT_X]]
-    f[F_BELT_V] = sd[idx[S.I_BELT_V]]
-    f[F_RANGE] = sd[idx[S.I_RANGE]]
-    f[F_LIFT] = lift
-    f[F_OBS_FORCE] = ts[S.TS_OBS_FORCE]
-    f[F_OBS_FOUND] = ts[S.TS_OBS_FOUND]
-    f[F_DIST] = ts[S.TS_DIST]
-    f[F_KNEE] = qpos[knee_adr]
-    f[F_REFLEX] = ts[S.TS_REFLEX]
+    f[FRAME.time] = ts[S.MONITOR.t]
+    f[FRAME.q] = sd[idx[S.SENSOR.q]]
+    f[FRAME.qdot] = sd[idx[S.SENSOR.qdot]]
+    f[FRAME.flex] = act[0]
+    f[FRAME.foot_z] = sd[idx[S.SENSOR.foot_z]]
+    f[FRAME.down] = ts[S.MONITOR.down]
+    f[FRAME.belt_x] = sd[idx[S.SENSOR.belt_x]]
+    f[FRAME.belt_v] = sd[idx[S.SENSOR.belt_v]]
+    f[FRAME.range] = sd[idx[S.SENSOR.range]]
+    f[FRAME.lift] = lift
+    f[FRAME.obs_force] = ts[S.MONITOR.obs_force]
+    f[FRAME.obs_found] = ts[S.MONITOR.obs_found]
+    f[FRAME.dist] = ts[S.MONITOR.dist]
+    f[FRAME.knee] = qpos[knee_adr]
+    f[FRAME.reflex] = ts[S.MONITOR.reflex]
 
 
 @njit
 def write_controller_fields(f: np.ndarray, s: np.ndarray) -> None:
     """The controller's fields of a frame, from its state vector (`ElegantStepper.s`)."""
-    f[F_PHASE] = s[L.S_PHASE]
-    f[F_BL] = s[L.S_BL]
-    f[F_DBL] = s[L.S_DBL]
-    f[F_CELL] = s[L.S_CELL]
-    f[F_LIFT_REFLEX] = s[L.S_LIFT_REFLEX]
-    f[F_PP] = s[L.S_PP_ACTIVE]
+    f[FRAME.phase] = s[L.STATE.phase]
+    f[FRAME.bl] = s[L.STATE.bl]
+    f[FRAME.dbl] = s[L.STATE.dbl]
+    f[FRAME.cell] = s[L.STATE.cell]
+    f[FRAME.lift_reflex] = s[L.STATE.lift_reflex]
+    f[FRAME.pp] = s[L.STATE.pp_active]
 
 
 @njit
@@ -150,7 +170,7 @@ def run_trial(step_fn: int, m_ptr: int, d_ptr: int, sd: np.ndarray, ctrl: np.nda
     Returns (steps, cycles, frames, footfalls, reflexes, steps_at_end): counts written, and the
     step at which the trial ended. With `extra_steps` > 0 the leg walks on that many steps after
     the trial's end (for figures of what follows); the counts of footfalls and reflexes, and
-    the outcome, are those at the end. `ts[TS_OUTCOME]` holds the outcome; a non-finite state
+    the outcome, are those at the end. `ts[MONITOR.outcome]` holds the outcome; a non-finite state
     stops the loop with outcome -1.
     """
     S.monitor_reset(ts, sd, idx, tp)
@@ -159,35 +179,36 @@ def run_trial(step_fn: int, m_ptr: int, d_ptr: int, sd: np.ndarray, ctrl: np.nda
     reflex = np.int64(0)
     n_cycles = 0
     n_frames = 0
-    last_cycle = s[L.S_CYCLE]
+    last_cycle = s[L.STATE.cycle]
     k = 0
     e = loop_end(max_steps)
-    while k < e[E_LIMIT]:
-        down = ts[S.TS_DOWN]
+    while k < e[END.limit]:
+        down = ts[S.MONITOR.down]
         nz = noise[k] if k < noise.shape[0] else 0.0
-        lift = controller_step(p, s, stm, trace_act, w, sd[idx[S.I_RANGE]], down, reflex, nz)
-        if s[L.S_CYCLE] != last_cycle:
-            last_cycle = s[L.S_CYCLE]
-            n_cycles = record_cycle(cycles, n_cycles, s, sd[idx[S.I_BELT_X]])
+        lift = controller_step(p, s, stm, trace_act, w, sd[idx[S.SENSOR.range]], down, reflex, nz)
+        if s[L.STATE.cycle] != last_cycle:
+            last_cycle = s[L.STATE.cycle]
+            n_cycles = record_cycle(cycles, n_cycles, s, sd[idx[S.SENSOR.belt_x]])
         ctrl[muscle] = lift
         ctrl[belt] = S.belt_command(down, tp)
         call_model_data(step_fn, m_ptr, d_ptr)
         k += 1
         if not (math.isfinite(qpos[0]) and math.isfinite(qvel[0]) and math.isfinite(qpos[2])):
-            ts[S.TS_OUTCOME] = -1.0
+            ts[S.MONITOR.outcome] = -1.0
             break
         reflex = S.monitor_step(sd, act_dot, idx, tp, ts, footfalls, reflexes)
         if log_every > 0 and k % log_every == 0 and n_frames < frames.shape[0]:
             write_frame(frames[n_frames], sd, act, qpos, idx, ts, knee_adr, lift)
             write_controller_fields(frames[n_frames], s)
             n_frames += 1
-        note_end(e, k, extra_steps, ts[S.TS_N_FOOTFALLS], ts[S.TS_N_REFLEX], ts[S.TS_OUTCOME])
-    ts[S.TS_OUTCOME] = close_end(e, k, ts[S.TS_N_FOOTFALLS], ts[S.TS_N_REFLEX],
-                                 ts[S.TS_OUTCOME])
+        note_end(e, k, extra_steps, ts[S.MONITOR.n_footfalls], ts[S.MONITOR.n_reflex],
+                 ts[S.MONITOR.outcome])
+    ts[S.MONITOR.outcome] = close_end(e, k, ts[S.MONITOR.n_footfalls], ts[S.MONITOR.n_reflex],
+                                 ts[S.MONITOR.outcome])
     # The cycle in progress, if its burst has ended.
-    if s[L.S_BURST_LEN] >= 0 and n_cycles < cycles.shape[0]:
-        n_cycles = record_cycle(cycles, n_cycles, s, sd[idx[S.I_BELT_X]])
-    return k, n_cycles, n_frames, int(e[E_N_FOOTFALLS]), int(e[E_N_REFLEX]), int(e[E_END])
+    if s[L.STATE.burst_len] >= 0 and n_cycles < cycles.shape[0]:
+        n_cycles = record_cycle(cycles, n_cycles, s, sd[idx[S.SENSOR.belt_x]])
+    return k, n_cycles, n_frames, int(e[END.n_footfalls]), int(e[END.n_reflex]), int(e[END.step])
 
 
 @njit

@@ -8,60 +8,79 @@ Per Euler step, in the order of the physical loop (`kernel.run_trial`):
   4. `monitor` infers reflexes, touchdowns and the end of the trial from the geometry.
 Lengths are in metres (u times `model.unit_length`), so that the controller, the frames and the
 calibration read the same units as in the physical world. The frames use the physical loop's
-layout (`kernel.F_*`), and obstacles sit where the physical model puts its boxes in the belt
+layout (`kernel.FRAME`), and obstacles sit where the physical model puts its boxes in the belt
 frame: the near face is `belt_x + near_local` ahead of the foot.
 """
 
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
 from elegant_mj.controllers import layout as L
 from elegant_mj.controllers._jit import njit
-from elegant_mj.controllers.layout import REFLEX_NONE, REFLEX_PE, REFLEX_PP
+from elegant_mj.controllers.layout import REFLEX, numbered
 from elegant_mj.controllers.stepper import controller_step
 from elegant_mj.sim import kernel as K
 from elegant_mj.sim import sensing as S
 
-# World parameters wp.
-WP_DT = 0
-WP_TAU_FLEX = 1
-WP_HIP_M = 2
-"""A, the hip height (two links of A/2), m."""
-WP_SPEED_M = 3
-"""Ground speed toward the foot while the foot is up, m/s."""
-WP_GROUND_TOL_M = 4
-"""The foot is down when its height is at most this, m (`world.ground_tolerance`)."""
-WP_STRIDE_M = 5
-WP_PERIOD = 6
-WP_TIMEOUT_S = 7
-N_WP = 8
 
-# Obstacle rows: belt-frame near face, far face, height, m.
-O_NEAR = 0
-O_FAR = 1
-O_HEIGHT = 2
-N_O = 3
+class WorldParamSlots(NamedTuple):
+    """World parameters wp."""
 
-# World state ws.
-WS_T = 0
-WS_FLEX = 1
-WS_DFLEX = 2
-WS_H = 3
-WS_BELT_X = 4
-WS_BELT_V = 5
-WS_DOWN = 6
-WS_EPISODE = 7
-"""1 + the index of the obstacle the foot point is inside, 0 outside every one."""
-WS_N_FOOTFALLS = 8
-WS_N_REFLEX = 9
-WS_OUTCOME = 10
-WS_REFLEX = 11
-WS_DIST = 12
-WS_TOUCHDOWN = 13
-N_WS = 14
+    dt: int
+    tau_flex: int
+    hip_m: int
+    """A, the hip height (two links of A/2), m."""
+    speed_m: int
+    """Ground speed toward the foot while the foot is up, m/s."""
+    ground_tol_m: int
+    """The foot is down when its height is at most this, m (`world.ground_tolerance`)."""
+    stride_m: int
+    period: int
+    timeout_s: int
+
+
+WORLD_PARAM = numbered(WorldParamSlots)
+N_WP = len(WORLD_PARAM)
+
+
+class BoxSlots(NamedTuple):
+    """Obstacle rows: belt-frame near face, far face, height, m."""
+
+    near: int
+    far: int
+    height: int
+
+
+BOX = numbered(BoxSlots)
+N_O = len(BOX)
+
+
+class WorldSlots(NamedTuple):
+    """World state ws."""
+
+    t: int
+    flex: int
+    dflex: int
+    h: int
+    belt_x: int
+    belt_v: int
+    down: int
+    episode: int
+    """1 + the index of the obstacle the foot point is inside, 0 outside every one."""
+    n_footfalls: int
+    n_reflex: int
+    outcome: int
+    reflex: int
+    dist: int
+    touchdown: int
+
+
+WORLD = numbered(WorldSlots)
+N_WS = len(WORLD)
 
 
 @njit
@@ -82,8 +101,8 @@ def inside(belt_x: float, h: float, obs: np.ndarray) -> int:
     """Index of the obstacle rectangle [near, far] x [0, height] holding the foot point
     (x = 0, height h), edges included; -1 if none."""
     for j in range(obs.shape[0]):
-        if belt_x + obs[j, O_NEAR] <= 0.0 <= belt_x + obs[j, O_FAR] and 0.0 <= h \
-                <= obs[j, O_HEIGHT]:
+        if belt_x + obs[j, BOX.near] <= 0.0 <= belt_x + obs[j, BOX.far] and 0.0 <= h \
+                <= obs[j, BOX.height]:
             return j
     return -1
 
@@ -94,7 +113,7 @@ def range_reading(belt_x: float, obs: np.ndarray) -> float:
     passed: the physical rangefinder's "nothing in sight" (MuJoCo's rangefinder reads -1)."""
     best = -1.0
     for j in range(obs.shape[0]):
-        d = belt_x + obs[j, O_NEAR]
+        d = belt_x + obs[j, BOX.near]
         if d >= 0.0 and (best < 0.0 or d < best):
             best = d
     return best
@@ -104,27 +123,27 @@ def range_reading(belt_x: float, obs: np.ndarray) -> float:
 def world_reset(ws: np.ndarray, wp: np.ndarray, obs: np.ndarray, belt_x: float) -> None:
     """Start of a trial: foot down (Flex = 0), the belt at `belt_x`."""
     ws[:] = 0.0
-    ws[WS_BELT_X] = belt_x
-    ws[WS_DOWN] = is_down(0.0, wp[WP_GROUND_TOL_M])
-    near = obs[0, O_NEAR] if obs.shape[0] > 0 else 0.0
-    ws[WS_DIST] = (belt_x + near) / wp[WP_STRIDE_M]
+    ws[WORLD.belt_x] = belt_x
+    ws[WORLD.down] = is_down(0.0, wp[WORLD_PARAM.ground_tol_m])
+    near = obs[0, BOX.near] if obs.shape[0] > 0 else 0.0
+    ws[WORLD.dist] = (belt_x + near) / wp[WORLD_PARAM.stride_m]
 
 
 @njit
 def world_step(ws: np.ndarray, wp: np.ndarray, lift: float) -> None:
     """One Euler step of the muscle (eq. 1) and the ground (dx/dt = speed F, F = foot up)."""
-    dt = wp[WP_DT]
-    flex = ws[WS_FLEX]
-    new = flex + dt / wp[WP_TAU_FLEX] * (lift - flex)
-    ws[WS_DFLEX] = (new - flex) / dt
-    ws[WS_FLEX] = new
+    dt = wp[WORLD_PARAM.dt]
+    flex = ws[WORLD.flex]
+    new = flex + dt / wp[WORLD_PARAM.tau_flex] * (lift - flex)
+    ws[WORLD.dflex] = (new - flex) / dt
+    ws[WORLD.flex] = new
     # The ground moves while the foot was up during this step (the belt gate of the physical
     # loop also reads the stance of the step before).
-    v = 0.0 if ws[WS_DOWN] > 0.0 else wp[WP_SPEED_M]
-    ws[WS_BELT_V] = -v
-    ws[WS_BELT_X] -= v * dt
-    ws[WS_H] = foot_height(new, wp[WP_HIP_M])
-    ws[WS_T] += dt
+    v = 0.0 if ws[WORLD.down] > 0.0 else wp[WORLD_PARAM.speed_m]
+    ws[WORLD.belt_v] = -v
+    ws[WORLD.belt_x] -= v * dt
+    ws[WORLD.h] = foot_height(new, wp[WORLD_PARAM.hip_m])
+    ws[WORLD.t] += dt
 
 
 @njit
@@ -138,57 +157,58 @@ def monitor(ws: np.ndarray, wp: np.ndarray, obs: np.ndarray, footfalls: np.ndarr
     Touchdowns are recorded as signed distances from the foot to the first near face, in S;
     the first one beyond the last far face clears the trial.
     """
-    t = ws[WS_T]
-    h = ws[WS_H]
-    bx = ws[WS_BELT_X]
+    t = ws[WORLD.t]
+    h = ws[WORLD.h]
+    bx = ws[WORLD.belt_x]
     j = inside(bx, h, obs)
-    reflex = REFLEX_NONE
-    if j >= 0 and ws[WS_EPISODE] != j + 1:
-        reflex = REFLEX_PP if ws[WS_DFLEX] > 0.0 else REFLEX_PE
-        ws[WS_N_REFLEX] = S.record_reflex(reflexes, int(ws[WS_N_REFLEX]), reflex, t,
-                                          wp[WP_PERIOD], j)
-    ws[WS_EPISODE] = j + 1
-    ws[WS_REFLEX] = reflex
+    reflex = REFLEX.none
+    if j >= 0 and ws[WORLD.episode] != j + 1:
+        reflex = REFLEX.pp if ws[WORLD.dflex] > 0.0 else REFLEX.pe
+        ws[WORLD.n_reflex] = S.record_reflex(reflexes, int(ws[WORLD.n_reflex]), reflex, t,
+                                          wp[WORLD_PARAM.period], j)
+    ws[WORLD.episode] = j + 1
+    ws[WORLD.reflex] = reflex
 
     n_obs = obs.shape[0]
-    near = obs[0, O_NEAR] if n_obs > 0 else 0.0
-    dist = (bx + near) / wp[WP_STRIDE_M]
-    ws[WS_DIST] = dist
-    down = is_down(h, wp[WP_GROUND_TOL_M])
-    ws[WS_TOUCHDOWN] = 0.0
-    if down > 0.0 and ws[WS_DOWN] == 0.0:
-        ws[WS_TOUCHDOWN] = 1.0
-        n = int(ws[WS_N_FOOTFALLS])
+    near = obs[0, BOX.near] if n_obs > 0 else 0.0
+    dist = (bx + near) / wp[WORLD_PARAM.stride_m]
+    ws[WORLD.dist] = dist
+    down = is_down(h, wp[WORLD_PARAM.ground_tol_m])
+    ws[WORLD.touchdown] = 0.0
+    if down > 0.0 and ws[WORLD.down] == 0.0:
+        ws[WORLD.touchdown] = 1.0
+        n = int(ws[WORLD.n_footfalls])
         if n < footfalls.shape[0]:
             footfalls[n] = dist
-        ws[WS_N_FOOTFALLS] = n + 1
-        if n_obs > 0 and bx + obs[n_obs - 1, O_FAR] < 0.0 \
-                and ws[WS_OUTCOME] == S.OUTCOME_RUNNING:
-            ws[WS_OUTCOME] = S.OUTCOME_CLEARED
-    ws[WS_DOWN] = down
-    if ws[WS_OUTCOME] == S.OUTCOME_RUNNING and t >= wp[WP_TIMEOUT_S] - 0.5 * wp[WP_DT]:
-        ws[WS_OUTCOME] = S.OUTCOME_TIMEOUT
+        ws[WORLD.n_footfalls] = n + 1
+        if n_obs > 0 and bx + obs[n_obs - 1, BOX.far] < 0.0 \
+                and ws[WORLD.outcome] == S.OUTCOME.running:
+            ws[WORLD.outcome] = S.OUTCOME.cleared
+    ws[WORLD.down] = down
+    if ws[WORLD.outcome] == S.OUTCOME.running \
+            and t >= wp[WORLD_PARAM.timeout_s] - 0.5 * wp[WORLD_PARAM.dt]:
+        ws[WORLD.outcome] = S.OUTCOME.timeout
     return reflex
 
 
 @njit
 def write_frame(f: np.ndarray, ws: np.ndarray, obs: np.ndarray, lift: float) -> None:
-    """One logged frame's world fields, in the physical loop's layout (`kernel.F_*`)."""
-    f[K.F_TIME] = ws[WS_T]
-    f[K.F_Q] = ws[WS_FLEX]
-    f[K.F_QDOT] = ws[WS_DFLEX]
-    f[K.F_FLEX] = ws[WS_FLEX]
-    f[K.F_FOOT_Z] = ws[WS_H]
-    f[K.F_DOWN] = ws[WS_DOWN]
-    f[K.F_BELT_X] = ws[WS_BELT_X]
-    f[K.F_BELT_V] = ws[WS_BELT_V]
-    f[K.F_RANGE] = range_reading(ws[WS_BELT_X], obs)
-    f[K.F_LIFT] = lift
-    f[K.F_OBS_FORCE] = 0.0  # the foot passes through: no force
-    f[K.F_OBS_FOUND] = 1.0 if ws[WS_EPISODE] > 0.0 else 0.0
-    f[K.F_DIST] = ws[WS_DIST]
-    f[K.F_KNEE] = -2.0 * ws[WS_FLEX]
-    f[K.F_REFLEX] = ws[WS_REFLEX]
+    """One logged frame's world fields, in the physical loop's layout (`kernel.FRAME`)."""
+    f[K.FRAME.time] = ws[WORLD.t]
+    f[K.FRAME.q] = ws[WORLD.flex]
+    f[K.FRAME.qdot] = ws[WORLD.dflex]
+    f[K.FRAME.flex] = ws[WORLD.flex]
+    f[K.FRAME.foot_z] = ws[WORLD.h]
+    f[K.FRAME.down] = ws[WORLD.down]
+    f[K.FRAME.belt_x] = ws[WORLD.belt_x]
+    f[K.FRAME.belt_v] = ws[WORLD.belt_v]
+    f[K.FRAME.range] = range_reading(ws[WORLD.belt_x], obs)
+    f[K.FRAME.lift] = lift
+    f[K.FRAME.obs_force] = 0.0  # the foot passes through: no force
+    f[K.FRAME.obs_found] = 1.0 if ws[WORLD.episode] > 0.0 else 0.0
+    f[K.FRAME.dist] = ws[WORLD.dist]
+    f[K.FRAME.knee] = -2.0 * ws[WORLD.flex]
+    f[K.FRAME.reflex] = ws[WORLD.reflex]
 
 
 @njit
@@ -199,32 +219,34 @@ def run_kinematic_trial(wp: np.ndarray, ws: np.ndarray, obs: np.ndarray, p: np.n
                         max_steps: int, extra_steps: int
                         ) -> tuple[int, int, int, int, int, int]:
     """One trial from the state `world_reset` left; the counts and end step as
-    `kernel.run_trial` returns them, the outcome in `ws[WS_OUTCOME]`."""
+    `kernel.run_trial` returns them, the outcome in `ws[WORLD.outcome]`."""
     reflex = np.int64(0)
     n_cycles = 0
     n_frames = 0
-    last_cycle = s[L.S_CYCLE]
+    last_cycle = s[L.STATE.cycle]
     k = 0
     e = K.loop_end(max_steps)
-    while k < e[K.E_LIMIT]:
+    while k < e[K.END.limit]:
         nz = noise[k] if k < noise.shape[0] else 0.0
-        lift = controller_step(p, s, stm, trace_act, w, range_reading(ws[WS_BELT_X], obs),
-                               ws[WS_DOWN], reflex, nz)
-        if s[L.S_CYCLE] != last_cycle:
-            last_cycle = s[L.S_CYCLE]
-            n_cycles = K.record_cycle(cycles, n_cycles, s, ws[WS_BELT_X])
+        lift = controller_step(p, s, stm, trace_act, w, range_reading(ws[WORLD.belt_x], obs),
+                               ws[WORLD.down], reflex, nz)
+        if s[L.STATE.cycle] != last_cycle:
+            last_cycle = s[L.STATE.cycle]
+            n_cycles = K.record_cycle(cycles, n_cycles, s, ws[WORLD.belt_x])
         world_step(ws, wp, lift)
         k += 1
-        if not math.isfinite(ws[WS_FLEX]):
-            ws[WS_OUTCOME] = -1.0
+        if not math.isfinite(ws[WORLD.flex]):
+            ws[WORLD.outcome] = -1.0
             break
         reflex = monitor(ws, wp, obs, footfalls, reflexes)
         if log_every > 0 and k % log_every == 0 and n_frames < frames.shape[0]:
             write_frame(frames[n_frames], ws, obs, lift)
             K.write_controller_fields(frames[n_frames], s)
             n_frames += 1
-        K.note_end(e, k, extra_steps, ws[WS_N_FOOTFALLS], ws[WS_N_REFLEX], ws[WS_OUTCOME])
-    ws[WS_OUTCOME] = K.close_end(e, k, ws[WS_N_FOOTFALLS], ws[WS_N_REFLEX], ws[WS_OUTCOME])
-    if s[L.S_BURST_LEN] >= 0 and n_cycles < cycles.shape[0]:
-        n_cycles = K.record_cycle(cycles, n_cycles, s, ws[WS_BELT_X])
-    return k, n_cycles, n_frames, int(e[K.E_N_FOOTFALLS]), int(e[K.E_N_REFLEX]), int(e[K.E_END])
+        K.note_end(e, k, extra_steps, ws[WORLD.n_footfalls], ws[WORLD.n_reflex], ws[WORLD.outcome])
+    ws[WORLD.outcome] = K.close_end(e, k, ws[WORLD.n_footfalls], ws[WORLD.n_reflex],
+                                    ws[WORLD.outcome])
+    if s[L.STATE.burst_len] >= 0 and n_cycles < cycles.shape[0]:
+        n_cycles = K.record_cycle(cycles, n_cycles, s, ws[WORLD.belt_x])
+    return (k, n_cycles, n_frames, int(e[K.END.n_footfalls]), int(e[K.END.n_reflex]),
+            int(e[K.END.step]))

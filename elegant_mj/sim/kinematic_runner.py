@@ -49,11 +49,11 @@ class KinematicGround:
         self.stride_m = float(stride_m)
         obs = np.zeros((len(obstacles), KW.N_O))
         for j, (ob, a) in enumerate(zip(obstacles, near_s, strict=True)):
-            obs[j, KW.O_NEAR] = x0 + a * stride_m
-            obs[j, KW.O_FAR] = obs[j, KW.O_NEAR] + ob.width_u * u
-            obs[j, KW.O_HEIGHT] = ob.height_u * u
+            obs[j, KW.BOX.near] = x0 + a * stride_m
+            obs[j, KW.BOX.far] = obs[j, KW.BOX.near] + ob.width_u * u
+            obs[j, KW.BOX.height] = ob.height_u * u
         self.obs = obs
-        self.near_local_m = float(obs[0, KW.O_NEAR]) if len(obstacles) else x0
+        self.near_local_m = float(obs[0, KW.BOX.near]) if len(obstacles) else x0
 
     def set_stride(self, stride_m: float) -> None:
         self.set_obstacles(self.obstacles, self.near_s, stride_m)
@@ -69,17 +69,17 @@ class KinematicGround:
 
 
 def world_params(cfg: Config, stride_m: float, timeout_s: float) -> np.ndarray:
-    """The kinematic world's parameter vector (`kinematic.WP_*`)."""
+    """The kinematic world's parameter vector (`kinematic.WORLD_PARAM`)."""
     u = cfg.model.unit_length
     wp = np.zeros(KW.N_WP)
-    wp[KW.WP_DT] = cfg.world.timestep
-    wp[KW.WP_TAU_FLEX] = cfg.model.tau_flex
-    wp[KW.WP_HIP_M] = HIP_HEIGHT_U * u
-    wp[KW.WP_SPEED_M] = cfg.model.belt_speed * u
-    wp[KW.WP_GROUND_TOL_M] = cfg.world.ground_tolerance * u
-    wp[KW.WP_STRIDE_M] = stride_m
-    wp[KW.WP_PERIOD] = cfg.controller.period
-    wp[KW.WP_TIMEOUT_S] = timeout_s
+    wp[KW.WORLD_PARAM.dt] = cfg.world.timestep
+    wp[KW.WORLD_PARAM.tau_flex] = cfg.model.tau_flex
+    wp[KW.WORLD_PARAM.hip_m] = HIP_HEIGHT_U * u
+    wp[KW.WORLD_PARAM.speed_m] = cfg.model.belt_speed * u
+    wp[KW.WORLD_PARAM.ground_tol_m] = cfg.world.ground_tolerance * u
+    wp[KW.WORLD_PARAM.stride_m] = stride_m
+    wp[KW.WORLD_PARAM.period] = cfg.controller.period
+    wp[KW.WORLD_PARAM.timeout_s] = timeout_s
     return wp
 
 
@@ -126,8 +126,8 @@ class KinematicRunner(RunnerCore):
             KW.run_kinematic_trial, wp, self.ws, g.obs, st.p, st.s, st.stm, st.act_trace, st.w,
             st.noise, self._footfalls, self._reflexes, self._cycles, self._frames,
             self.log_every, limit if max_steps is None else max_steps, int(extra_steps))
-        code = int(self.ws[KW.WS_OUTCOME])
+        code = int(self.ws[KW.WORLD.outcome])
         if code < 0 or not np.all(np.isfinite(st.w)):
             raise SimulationError(f"the kinematic world diverged (non-finite state) at "
-                                  f"t = {self.ws[KW.WS_T]:.3f} s {self._where(d0)}")
+                                  f"t = {self.ws[KW.WORLD.t]:.3f} s {self._where(d0)}")
         return self._result(d0, code, n_ff, n_rf, n_cycles, n_frames, end, course)

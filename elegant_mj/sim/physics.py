@@ -41,18 +41,18 @@ class LegPhysics(dm_mujoco.Physics):
         self.obstacles = list(obstacles)
         m = self.model.ptr
         adr = {m.sensor(i).name: int(m.sensor_adr[i]) for i in range(m.nsensor)}
-        idx = np.zeros(S.I_OBS0 + 2 * len(obstacles), dtype=np.int64)
-        idx[S.I_Q] = adr["hip_q"]
-        idx[S.I_QDOT] = adr["hip_qdot"]
-        idx[S.I_FOOT_Z] = adr["foot_pos"] + 2
-        idx[S.I_BELT_X] = adr["belt_x"]
-        idx[S.I_BELT_V] = adr["belt_v"]
-        idx[S.I_RANGE] = adr["range"]
-        idx[S.I_FOOT_BELT] = adr["foot_belt"]
-        idx[S.I_N_OBS] = len(obstacles)
+        idx = np.zeros(S.SENSOR.obs0 + 2 * len(obstacles), dtype=np.int64)
+        idx[S.SENSOR.q] = adr["hip_q"]
+        idx[S.SENSOR.qdot] = adr["hip_qdot"]
+        idx[S.SENSOR.foot_z] = adr["foot_pos"] + 2
+        idx[S.SENSOR.belt_x] = adr["belt_x"]
+        idx[S.SENSOR.belt_v] = adr["belt_v"]
+        idx[S.SENSOR.range] = adr["range"]
+        idx[S.SENSOR.foot_belt] = adr["foot_belt"]
+        idx[S.SENSOR.n_obs] = len(obstacles)
         for j in range(len(obstacles)):
-            idx[S.I_OBS0 + 2 * j] = adr[f"foot_obstacle{j}"]
-            idx[S.I_OBS0 + 2 * j + 1] = adr[f"shank_obstacle{j}"]
+            idx[S.SENSOR.obs0 + 2 * j] = adr[f"foot_obstacle{j}"]
+            idx[S.SENSOR.obs0 + 2 * j + 1] = adr[f"shank_obstacle{j}"]
         self.idx = idx
         self.muscle_id = m.actuator("muscle").id
         self.belt_id = m.actuator("belt_drive").id
@@ -77,16 +77,16 @@ class LegPhysics(dm_mujoco.Physics):
         cfg = self.cfg
         self.stride_m = float(stride_m)
         tp = np.zeros(S.N_TP)
-        tp[S.TP_DT] = cfg.model.timestep
-        tp[S.TP_PERIOD] = cfg.controller.period
-        tp[S.TP_STRIDE_M] = self.stride_m
-        tp[S.TP_NEAR_LOCAL_M] = self.near_local_m
-        tp[S.TP_FAR_LOCAL_M] = self.far_local_m
-        tp[S.TP_BELT_SPEED_M] = cfg.model.belt_speed * cfg.model.unit_length
-        tp[S.TP_DEBOUNCE] = cfg.trial.debounce
-        tp[S.TP_TIMEOUT_S] = cfg.trial.timeout_cycles * cfg.controller.period
-        tp[S.TP_STALL_S] = cfg.trial.stall_cycles * cfg.controller.period
-        tp[S.TP_TOP_NZ] = 0.7
+        tp[S.TRIAL_PARAM.dt] = cfg.model.timestep
+        tp[S.TRIAL_PARAM.period] = cfg.controller.period
+        tp[S.TRIAL_PARAM.stride_m] = self.stride_m
+        tp[S.TRIAL_PARAM.near_local_m] = self.near_local_m
+        tp[S.TRIAL_PARAM.far_local_m] = self.far_local_m
+        tp[S.TRIAL_PARAM.belt_speed_m] = cfg.model.belt_speed * cfg.model.unit_length
+        tp[S.TRIAL_PARAM.debounce] = cfg.trial.debounce
+        tp[S.TRIAL_PARAM.timeout_s] = cfg.trial.timeout_cycles * cfg.controller.period
+        tp[S.TRIAL_PARAM.stall_s] = cfg.trial.stall_cycles * cfg.controller.period
+        tp[S.TRIAL_PARAM.top_nz] = 0.7
         self.tp = tp
 
     # ---- reset -----------------------------------------------------------------------------
@@ -111,7 +111,7 @@ class LegPhysics(dm_mujoco.Physics):
     # ---- named helpers (the environment's obstacle force; the rangefinder, for tests) ------
     def range(self) -> float:
         """Rangefinder reading, m; -1 when nothing is in sight (sensor `range`)."""
-        return float(self.data.sensordata[self.idx[S.I_RANGE]])
+        return float(self.data.sensordata[self.idx[S.SENSOR.range]])
 
     def obstacle_contact(self) -> tuple[bool, float]:
         """(any foot or shank contact with an obstacle, total normal force in N)."""
@@ -120,7 +120,7 @@ class LegPhysics(dm_mujoco.Physics):
 
     def belt_position(self) -> float:
         """Belt slide position, m (sensor `belt_x`)."""
-        return float(self.data.sensordata[self.idx[S.I_BELT_X]])
+        return float(self.data.sensordata[self.idx[S.SENSOR.belt_x]])
 
     def diverged(self) -> str | None:
         """Name of the first MuJoCo instability warning raised so far, or None."""

@@ -9,64 +9,102 @@ index map `idx` and the trial parameters `tp` once per model.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
 from elegant_mj.controllers._jit import njit
-from elegant_mj.controllers.layout import REFLEX_NONE, REFLEX_PE, REFLEX_PP
+from elegant_mj.controllers.layout import REFLEX, numbered
 
-# Index map into sensordata, built by LegPhysics.
-I_Q = 0
-I_QDOT = 1
-I_FOOT_Z = 2
-I_BELT_X = 3
-I_BELT_V = 4
-I_RANGE = 5
-I_FOOT_BELT = 6
-I_N_OBS = 7
-I_OBS0 = 8
-"""Then, per obstacle j: the foot sensor's address at I_OBS0 + 2j, the shank's at + 1."""
 
-# Layout of one contact sensor's data: found, force (3, contact frame), dist, normal (3).
-C_FOUND = 0
-C_FORCE_N = 1
-C_NORMAL_Z = 7
+class SensorSlots(NamedTuple):
+    """Index map into sensordata, built by LegPhysics."""
 
-# Trial parameters tp.
-TP_DT = 0
-TP_PERIOD = 1
-TP_STRIDE_M = 2
-TP_NEAR_LOCAL_M = 3
-TP_FAR_LOCAL_M = 4
-TP_BELT_SPEED_M = 5
-TP_DEBOUNCE = 6
-TP_TIMEOUT_S = 7
-TP_STALL_S = 8
-TP_TOP_NZ = 9
-N_TP = 10
+    q: int
+    qdot: int
+    foot_z: int
+    belt_x: int
+    belt_v: int
+    range: int
+    foot_belt: int
+    n_obs: int
+    obs0: int
+    """Then, per obstacle j: the foot sensor's address at SENSOR.obs0 + 2j, the shank's at + 1."""
 
-# Trial state ts.
-TS_T = 0
-TS_STEP = 1
-TS_DOWN = 2
-TS_IN_EPISODE = 3
-TS_LAST_SEEN = 4
-TS_CONTACT_SINCE = 5
-TS_N_FOOTFALLS = 6
-TS_N_REFLEX = 7
-TS_OUTCOME = 8
-TS_REFLEX = 9
-TS_OBS_FORCE = 10
-TS_OBS_FOUND = 11
-TS_TOUCHDOWN = 12
-TS_DIST = 13
-N_TS = 14
 
-OUTCOME_RUNNING = 0
-OUTCOME_CLEARED = 1
-OUTCOME_TIMEOUT = 2
-OUTCOME_FAILED = 3
-OUTCOME_NAMES = ("running", "cleared", "timeout", "failed")
+SENSOR = numbered(SensorSlots)
+
+
+class ContactSlots(NamedTuple):
+    """One contact sensor's data, in MuJoCo's mjCONDATA order (`sim.model`'s contact sensors)."""
+
+    found: int
+    force_n: int
+    """The normal force; the force is in the contact frame, normal first."""
+    force_t1: int
+    force_t2: int
+    dist: int
+    normal_x: int
+    normal_y: int
+    normal_z: int
+
+
+CONTACT = numbered(ContactSlots)
+
+
+class TrialParamSlots(NamedTuple):
+    """Trial parameters tp."""
+
+    dt: int
+    period: int
+    stride_m: int
+    near_local_m: int
+    far_local_m: int
+    belt_speed_m: int
+    debounce: int
+    timeout_s: int
+    stall_s: int
+    top_nz: int
+
+
+TRIAL_PARAM = numbered(TrialParamSlots)
+N_TP = len(TRIAL_PARAM)
+
+
+class MonitorSlots(NamedTuple):
+    """The monitor's trial state ts."""
+
+    t: int
+    step: int
+    down: int
+    in_episode: int
+    last_seen: int
+    contact_since: int
+    n_footfalls: int
+    n_reflex: int
+    outcome: int
+    reflex: int
+    obs_force: int
+    obs_found: int
+    touchdown: int
+    dist: int
+
+
+MONITOR = numbered(MonitorSlots)
+N_TS = len(MONITOR)
+
+
+class OutcomeCodes(NamedTuple):
+    """Outcome codes (`MONITOR.outcome`)."""
+
+    running: int
+    cleared: int
+    timeout: int
+    failed: int
+
+
+OUTCOME = numbered(OutcomeCodes)
+OUTCOME_NAMES = OUTCOME._fields
 
 MAX_FOOTFALLS = 128
 MAX_REFLEXES = 128
@@ -75,11 +113,11 @@ MAX_REFLEXES = 128
 @njit
 def foot_down(sd: np.ndarray, idx: np.ndarray, top_nz: float) -> float:
     """1.0 in stance: the foot touches the belt, or stands on an obstacle's top face."""
-    if sd[idx[I_FOOT_BELT] + C_FOUND] > 0.0:
+    if sd[idx[SENSOR.foot_belt] + CONTACT.found] > 0.0:
         return 1.0
-    for j in range(idx[I_N_OBS]):
-        a = idx[I_OBS0 + 2 * j]
-        if sd[a + C_FOUND] > 0.0 and abs(sd[a + C_NORMAL_Z]) >= top_nz:
+    for j in range(idx[SENSOR.n_obs]):
+        a = idx[SENSOR.obs0 + 2 * j]
+        if sd[a + CONTACT.found] > 0.0 and abs(sd[a + CONTACT.normal_z]) >= top_nz:
             return 1.0
     return 0.0
 
@@ -89,21 +127,21 @@ def obstacle_contact(sd: np.ndarray, idx: np.ndarray) -> tuple[float, float]:
     """(found, total normal force in N) over foot and shank against every obstacle."""
     found = 0.0
     force = 0.0
-    for j in range(idx[I_N_OBS]):
+    for j in range(idx[SENSOR.n_obs]):
         for k in range(2):
-            a = idx[I_OBS0 + 2 * j + k]
-            if sd[a + C_FOUND] > 0.0:
+            a = idx[SENSOR.obs0 + 2 * j + k]
+            if sd[a + CONTACT.found] > 0.0:
                 found = 1.0
-                force += abs(sd[a + C_FORCE_N])
+                force += abs(sd[a + CONTACT.force_n])
     return found, force
 
 
 @njit
 def contact_obstacle(sd: np.ndarray, idx: np.ndarray) -> int:
     """Index of the first obstacle the foot or shank touches, -1 if none."""
-    for j in range(idx[I_N_OBS]):
+    for j in range(idx[SENSOR.n_obs]):
         for k in range(2):
-            if sd[idx[I_OBS0 + 2 * j + k] + C_FOUND] > 0.0:
+            if sd[idx[SENSOR.obs0 + 2 * j + k] + CONTACT.found] > 0.0:
                 return j
     return -1
 
@@ -126,10 +164,10 @@ def record_reflex(reflexes: np.ndarray, n: int, kind: int, t: float, period: flo
 def belt_command(down: float, tp: np.ndarray) -> float:
     """Belt velocity command, m/s: toward the leg while the foot is in the air, 0 in stance.
 
-    `down` is the monitor's stance flag (`ts[TS_DOWN]`), computed once per physics step."""
+    `down` is the monitor's stance flag (`ts[MONITOR.down]`), computed once per physics step."""
     if down > 0.0:
         return 0.0
-    return -tp[TP_BELT_SPEED_M]
+    return -tp[TRIAL_PARAM.belt_speed_m]
 
 
 @njit
@@ -137,11 +175,12 @@ def monitor_reset(ts: np.ndarray, sd: np.ndarray, idx: np.ndarray, tp: np.ndarra
     """Start of a trial. Fills the same sensed fields (stance, contact, distance) that
     `monitor_step` keeps current, so that they can be read before the first step."""
     ts[:] = 0.0
-    ts[TS_DOWN] = foot_down(sd, idx, tp[TP_TOP_NZ])
-    ts[TS_OBS_FOUND], ts[TS_OBS_FORCE] = obstacle_contact(sd, idx)
-    ts[TS_CONTACT_SINCE] = -1.0
-    ts[TS_LAST_SEEN] = -1.0e9
-    ts[TS_DIST] = (sd[idx[I_BELT_X]] + tp[TP_NEAR_LOCAL_M]) / tp[TP_STRIDE_M]
+    ts[MONITOR.down] = foot_down(sd, idx, tp[TRIAL_PARAM.top_nz])
+    ts[MONITOR.obs_found], ts[MONITOR.obs_force] = obstacle_contact(sd, idx)
+    ts[MONITOR.contact_since] = -1.0
+    ts[MONITOR.last_seen] = -1.0e9
+    ts[MONITOR.dist] = ((sd[idx[SENSOR.belt_x]] + tp[TRIAL_PARAM.near_local_m])
+                        / tp[TRIAL_PARAM.stride_m])
 
 
 @njit
@@ -149,9 +188,10 @@ def monitor_step(sd: np.ndarray, act_dot: np.ndarray, idx: np.ndarray, tp: np.nd
                  ts: np.ndarray, footfalls: np.ndarray, reflexes: np.ndarray) -> int:
     """Bookkeeping after one physics step; returns this step's reflex event (0, pp or pe).
 
-    Until the next step, `ts` holds what was sensed: stance (`TS_DOWN`), obstacle contact
-    (`TS_OBS_FOUND`, `TS_OBS_FORCE`), distance (`TS_DIST`) and the reflex (`TS_REFLEX`); the
-    controller, the belt gate and the observation read them there rather than sensing again.
+    Until the next step, `ts` holds what was sensed: stance (`MONITOR.down`), obstacle contact
+    (`MONITOR.obs_found`, `MONITOR.obs_force`), distance (`MONITOR.dist`) and the reflex
+    (`MONITOR.reflex`); the controller, the belt gate and the observation read them there
+    rather than sensing again.
 
     A reflex fires once per obstacle-contact episode, at its onset: paw placement (pp) if the
     muscle is flexing (dFlex/dt > 0, MuJoCo's act_dot), paw extension (pe) otherwise. A
@@ -160,46 +200,46 @@ def monitor_step(sd: np.ndarray, act_dot: np.ndarray, idx: np.ndarray, tp: np.nd
     distances from the foot to the near face, in S; the first touchdown beyond the far face
     clears the trial.
     """
-    dt = tp[TP_DT]
-    t = ts[TS_T] + dt
-    ts[TS_T] = t
-    ts[TS_STEP] += 1.0
+    dt = tp[TRIAL_PARAM.dt]
+    t = ts[MONITOR.t] + dt
+    ts[MONITOR.t] = t
+    ts[MONITOR.step] += 1.0
     found, force = obstacle_contact(sd, idx)
-    ts[TS_OBS_FOUND] = found
-    ts[TS_OBS_FORCE] = force
-    reflex = REFLEX_NONE
+    ts[MONITOR.obs_found] = found
+    ts[MONITOR.obs_force] = force
+    reflex = REFLEX.none
     if found > 0.0:
-        if ts[TS_IN_EPISODE] == 0.0:
-            ts[TS_IN_EPISODE] = 1.0
-            reflex = REFLEX_PP if act_dot[0] > 0.0 else REFLEX_PE
+        if ts[MONITOR.in_episode] == 0.0:
+            ts[MONITOR.in_episode] = 1.0
+            reflex = REFLEX.pp if act_dot[0] > 0.0 else REFLEX.pe
             j = contact_obstacle(sd, idx) if reflexes.shape[1] > 3 else -1
-            ts[TS_N_REFLEX] = record_reflex(reflexes, int(ts[TS_N_REFLEX]), reflex, t,
-                                            tp[TP_PERIOD], j)
-        ts[TS_LAST_SEEN] = t
-        if ts[TS_CONTACT_SINCE] < 0.0:
-            ts[TS_CONTACT_SINCE] = t
-        elif t - ts[TS_CONTACT_SINCE] >= tp[TP_STALL_S]:
-            ts[TS_OUTCOME] = OUTCOME_FAILED
+            ts[MONITOR.n_reflex] = record_reflex(reflexes, int(ts[MONITOR.n_reflex]), reflex, t,
+                                            tp[TRIAL_PARAM.period], j)
+        ts[MONITOR.last_seen] = t
+        if ts[MONITOR.contact_since] < 0.0:
+            ts[MONITOR.contact_since] = t
+        elif t - ts[MONITOR.contact_since] >= tp[TRIAL_PARAM.stall_s]:
+            ts[MONITOR.outcome] = OUTCOME.failed
     else:
-        ts[TS_CONTACT_SINCE] = -1.0
-        if ts[TS_IN_EPISODE] > 0.0 and t - ts[TS_LAST_SEEN] >= tp[TP_DEBOUNCE]:
-            ts[TS_IN_EPISODE] = 0.0
-    ts[TS_REFLEX] = reflex
+        ts[MONITOR.contact_since] = -1.0
+        if ts[MONITOR.in_episode] > 0.0 and t - ts[MONITOR.last_seen] >= tp[TRIAL_PARAM.debounce]:
+            ts[MONITOR.in_episode] = 0.0
+    ts[MONITOR.reflex] = reflex
 
-    belt_x = sd[idx[I_BELT_X]]
-    dist = (belt_x + tp[TP_NEAR_LOCAL_M]) / tp[TP_STRIDE_M]
-    ts[TS_DIST] = dist
-    down = foot_down(sd, idx, tp[TP_TOP_NZ])
-    ts[TS_TOUCHDOWN] = 0.0
-    if down > 0.0 and ts[TS_DOWN] == 0.0:
-        ts[TS_TOUCHDOWN] = 1.0
-        n = int(ts[TS_N_FOOTFALLS])
+    belt_x = sd[idx[SENSOR.belt_x]]
+    dist = (belt_x + tp[TRIAL_PARAM.near_local_m]) / tp[TRIAL_PARAM.stride_m]
+    ts[MONITOR.dist] = dist
+    down = foot_down(sd, idx, tp[TRIAL_PARAM.top_nz])
+    ts[MONITOR.touchdown] = 0.0
+    if down > 0.0 and ts[MONITOR.down] == 0.0:
+        ts[MONITOR.touchdown] = 1.0
+        n = int(ts[MONITOR.n_footfalls])
         if n < footfalls.shape[0]:
             footfalls[n] = dist
-        ts[TS_N_FOOTFALLS] = n + 1
-        if belt_x + tp[TP_FAR_LOCAL_M] < 0.0 and ts[TS_OUTCOME] == OUTCOME_RUNNING:
-            ts[TS_OUTCOME] = OUTCOME_CLEARED
-    ts[TS_DOWN] = down
-    if ts[TS_OUTCOME] == OUTCOME_RUNNING and t >= tp[TP_TIMEOUT_S] - 0.5 * dt:
-        ts[TS_OUTCOME] = OUTCOME_TIMEOUT
+        ts[MONITOR.n_footfalls] = n + 1
+        if belt_x + tp[TRIAL_PARAM.far_local_m] < 0.0 and ts[MONITOR.outcome] == OUTCOME.running:
+            ts[MONITOR.outcome] = OUTCOME.cleared
+    ts[MONITOR.down] = down
+    if ts[MONITOR.outcome] == OUTCOME.running and t >= tp[TRIAL_PARAM.timeout_s] - 0.5 * dt:
+        ts[MONITOR.outcome] = OUTCOME.timeout
     return reflex

@@ -100,7 +100,7 @@ class RunnerCore:
     def _result(self, d0: float, code: int, n_ff: int, n_rf: int, n_cycles: int,
                 n_frames: int, end: int, course: Course | None) -> TrialResult:
         """The loop's buffers as the trial's `TrialResult` (reflex rows of kind, t, cycle,
-        obstacle; cycle rows of `kernel.C_*`)."""
+        obstacle; cycle rows of `kernel.CYCLE`)."""
         n_ff = min(n_ff, self._footfalls.shape[0])
         n_rf = min(n_rf, self._reflexes.shape[0])
         events = [{"kind": REFLEX_NAMES[int(r[0])], "t": round(float(r[1]), 6),
@@ -114,8 +114,8 @@ class RunnerCore:
             outcome=S.OUTCOME_NAMES[code] if code else "running",
             footfalls=[float(x) for x in self._footfalls[:n_ff]],
             reflexes=events,
-            bl=[float(x) for x in cyc[:, K.C_BL]],
-            dbl=[float(x) for x in cyc[:, K.C_DBL]],
+            bl=[float(x) for x in cyc[:, K.CYCLE.bl]],
+            dbl=[float(x) for x in cyc[:, K.CYCLE.dbl]],
             physics_steps=int(end),
             frames=self._frames[:n_frames].copy() if self.log_every > 0 else None,
             course=course,
@@ -156,7 +156,7 @@ class TrialRunner(RunnerCore):
             if course is None:
                 course = C.draw_course(self.cfg, st.seed, st.trials_started, ph.stride_m)
             C.place(ph, course)
-            limit = min(limit, round(ph.tp[S.TP_TIMEOUT_S] / self.cfg.model.timestep) + 2)
+            limit = min(limit, round(ph.tp[S.TRIAL_PARAM.timeout_s] / self.cfg.model.timestep) + 2)
         elif course is not None:
             raise ValueError("this runner was built for fixed obstacles, not courses")
         ph.reset_trial(d0)
@@ -170,10 +170,10 @@ class TrialRunner(RunnerCore):
             self.log_every, limit if max_steps is None else max_steps, ph.muscle_id, ph.belt_id,
             ph.knee_qpos, int(extra_steps))
         bad = ph.diverged()
-        code = int(self._ts[S.TS_OUTCOME])
+        code = int(self._ts[S.MONITOR.outcome])
         if bad is not None or code < 0:
             raise SimulationError(
-                f"physics diverged ({bad or 'non-finite state'}) at t = {self._ts[S.TS_T]:.3f} s "
-                f"{self._where(d0)}")
+                f"physics diverged ({bad or 'non-finite state'}) at "
+                f"t = {self._ts[S.MONITOR.t]:.3f} s {self._where(d0)}")
         return self._result(d0, code, n_ff, n_rf, n_cycles, n_frames, end, course)
 
