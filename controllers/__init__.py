@@ -6,6 +6,7 @@ observation it is given.
 
 from .layout import REFLEX, REFLEX_NAMES
 from .stepper import (
+    ControllerArrays,
     ElegantStepper,
     StepperParams,
     controller_drive,
@@ -18,6 +19,7 @@ from .stepper import (
 __all__ = [
     "REFLEX",
     "REFLEX_NAMES",
+    "ControllerArrays",
     "ElegantStepper",
     "StepperParams",
     "controller_drive",

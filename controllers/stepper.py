@@ -8,7 +8,7 @@ policy rollout and a batch run compute the same numbers.
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, fields
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -84,6 +84,19 @@ class StepperParams:
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
+
+
+class ControllerArrays(NamedTuple):
+    """The controller's arrays as the compiled loops take them (`ElegantStepper.arrays`):
+    parameters (`layout.PARAM`), state (`layout.STATE`), STM, eligibility traces, weights and
+    the trial's range noise per step."""
+
+    p: np.ndarray
+    s: np.ndarray
+    stm: np.ndarray
+    trace: np.ndarray
+    w: np.ndarray
+    noise: np.ndarray
 
 
 _UNPACKED = {"range_noise", "range_dropout"}
@@ -292,6 +305,10 @@ class ElegantStepper:
             float(np.asarray(observation["foot_down"]).reshape(-1)[0]),
             int(np.asarray(observation["reflex"]).reshape(-1)[0]), noise)
         return np.array([lift])
+
+    @property
+    def arrays(self) -> ControllerArrays:
+        return ControllerArrays(self.p, self.s, self.stm, self.act_trace, self.w, self.noise)
 
     @property
     def bl(self) -> float:

@@ -51,28 +51,25 @@ def test_foot_height_is_a_one_minus_cos_flex():
 def test_muscle_is_one_euler_step_of_eq_1():
     p = wp(tau=0.05)
     ws = np.zeros(KW.N_WS)
-    KW.world_step(ws, p, 1.0)  # Flex += 0.01/0.05 (1 - 0) = 0.2
+    KW.world_step(ws, p, 1.0, 1.0)  # Flex += 0.01/0.05 (1 - 0) = 0.2
     assert ws[KW.WORLD.flex] == pytest.approx(0.2)
     assert ws[KW.WORLD.dflex] == pytest.approx(20.0)
-    KW.world_step(ws, p, 1.0)  # 0.2 + 0.2 (1 - 0.2) = 0.36
+    KW.world_step(ws, p, 1.0, 1.0)  # 0.2 + 0.2 (1 - 0.2) = 0.36
     assert ws[KW.WORLD.flex] == pytest.approx(0.36)
-    KW.world_step(ws, p, 0.0)  # 0.36 - 0.2 0.36 = 0.288, extending
+    KW.world_step(ws, p, 0.0, 1.0)  # 0.36 - 0.2 0.36 = 0.288, extending
     assert ws[KW.WORLD.flex] == pytest.approx(0.288)
     assert ws[KW.WORLD.dflex] == pytest.approx(-7.2)
     assert ws[KW.WORLD.h] == pytest.approx(6.0 * U * (1 - math.cos(0.288)))
-    assert ws[KW.WORLD.t] == pytest.approx(0.03)
 
 
 def test_ground_moves_at_4_u_per_s_only_while_the_foot_is_up():
     p = wp()
     ws = np.zeros(KW.N_WS)
     ws[KW.WORLD.belt_x] = 1.0
-    ws[KW.WORLD.down] = 0.0  # up: 4 u/s for 0.01 s
-    KW.world_step(ws, p, 0.5)
+    KW.world_step(ws, p, 0.5, 0.0)  # up: 4 u/s for 0.01 s
     assert ws[KW.WORLD.belt_x] == pytest.approx(1.0 - 4.0 * U * 0.01)
     assert ws[KW.WORLD.belt_v] == pytest.approx(-4.0 * U)
-    ws[KW.WORLD.down] = 1.0  # down: still
-    KW.world_step(ws, p, 0.5)
+    KW.world_step(ws, p, 0.5, 1.0)  # down: still
     assert ws[KW.WORLD.belt_x] == pytest.approx(1.0 - 4.0 * U * 0.01)
     assert ws[KW.WORLD.belt_v] == 0.0
 
@@ -91,35 +88,67 @@ def _rect(near_u: float, width_u: float, height_u: float) -> np.ndarray:
 
 
 def _monitor(ws: np.ndarray, obs: np.ndarray, h_u: float, dflex: float, belt_x_u: float,
-             rf: np.ndarray) -> int:
+             rf: np.ndarray, ts: np.ndarray | None = None) -> int:
     ws[KW.WORLD.h] = h_u * U
     ws[KW.WORLD.dflex] = dflex
     ws[KW.WORLD.belt_x] = belt_x_u * U
-    ws[KW.WORLD.t] += 0.01
-    return KW.monitor(ws, wp(), obs, np.zeros(8), rf)
+    ts = np.zeros(S.N_TS) if ts is None else ts
+    return KW.monitor(ws, ts, wp(), obs, np.zeros(8), rf)
 
 
 def test_reflexes_inferred_from_the_foot_point_in_the_rectangle():
     obs = _rect(near_u=2.0, width_u=0.24, height_u=1.2)  # scale 1.2: 0.24 u x 1.2 u
     rf = np.zeros((8, 4))
     ws = np.zeros(KW.N_WS)
+    ts = np.zeros(S.N_TS)
     # Near face 0.01 u ahead: outside, no event.
-    assert _monitor(ws, obs, 0.5, 1.0, -1.99, rf) == REFLEX.none
+    assert _monitor(ws, obs, 0.5, 1.0, -1.99, rf, ts) == REFLEX.none
     # The near face reaches the foot (edge included) while flexing: pp, once.
-    assert _monitor(ws, obs, 0.5, 1.0, -2.0, rf) == REFLEX.pp
-    assert _monitor(ws, obs, 0.9, 1.0, -2.1, rf) == REFLEX.none  # same episode
-    assert ws[KW.WORLD.n_reflex] == 1
+    assert _monitor(ws, obs, 0.5, 1.0, -2.0, rf, ts) == REFLEX.pp
+    assert _monitor(ws, obs, 0.9, 1.0, -2.1, rf, ts) == REFLEX.none  # same episode
+    assert ts[S.MONITOR.n_reflex] == 1
+    assert rf[0, 1] == pytest.approx(0.02)  # at the monitor's clock: the second step's end
     # Up through the top edge (H = 1.2 u is inside), then above it: the episode ends.
-    assert _monitor(ws, obs, 1.2, -1.0, -2.12, rf) == REFLEX.none
-    assert _monitor(ws, obs, 1.3, -1.0, -2.14, rf) == REFLEX.none
+    assert _monitor(ws, obs, 1.2, -1.0, -2.12, rf, ts) == REFLEX.none
+    assert _monitor(ws, obs, 1.3, -1.0, -2.14, rf, ts) == REFLEX.none
     # Coming down onto it while extending: a new episode, pe.
-    assert _monitor(ws, obs, 1.1, -1.0, -2.16, rf) == REFLEX.pe
+    assert _monitor(ws, obs, 1.1, -1.0, -2.16, rf, ts) == REFLEX.pe
     # dFlex/dt = 0 at onset is not flexing: pe. The far face (x = far) is inside too.
     ws2 = np.zeros(KW.N_WS)
     assert _monitor(ws2, obs, 0.2, 0.0, -2.24, np.zeros((8, 4))) == REFLEX.pe
     assert _monitor(np.zeros(KW.N_WS), obs, 0.2, 1.0, -2.2401, np.zeros((8, 4))) == REFLEX.none
     assert list(rf[:2, 0]) == [REFLEX.pp, REFLEX.pe]
     assert rf[0, 3] == 0  # obstacle index
+
+
+def test_touchdowns_clearing_and_timeout_are_the_monitors_one_rule():
+    # sensing.note_footing, which both worlds' monitors call: a touchdown is down now and up
+    # the step before; it records the distance, clears once past the far face, and a trial
+    # still running at the timeout (within half a step) times out.
+    ts, ff = np.zeros(S.N_TS), np.zeros(2)
+    ts[S.MONITOR.down] = 1.0
+    S.note_footing(ts, ff, 1.0, 0.5, True, 1.0, 0.01)  # still down: no touchdown
+    assert ts[S.MONITOR.touchdown] == 0.0 and ts[S.MONITOR.n_footfalls] == 0
+    S.note_footing(ts, ff, 0.0, 0.4, True, 1.0, 0.01)  # lift-off
+    S.note_footing(ts, ff, 1.0, 0.3, False, 1.0, 0.01)  # down short of the far face
+    assert ts[S.MONITOR.touchdown] == 1.0 and list(ff[:1]) == [0.3]
+    assert ts[S.MONITOR.outcome] == S.OUTCOME.running
+    S.note_footing(ts, ff, 0.0, -0.5, True, 1.0, 0.01)
+    S.note_footing(ts, ff, 1.0, -0.6, True, 1.0, 0.01)  # down past it: cleared
+    assert ts[S.MONITOR.outcome] == S.OUTCOME.cleared and list(ff) == [0.3, -0.6]
+    S.note_footing(ts, ff, 0.0, -0.7, True, 1.0, 0.01)
+    S.note_footing(ts, ff, 1.0, -0.8, True, 1.0, 0.01)  # a third, beyond the buffer: counted
+    assert ts[S.MONITOR.n_footfalls] == 3 and list(ff) == [0.3, -0.6]
+    late = np.zeros(S.N_TS)
+    late[S.MONITOR.t] = 0.995
+    S.note_footing(late, ff, 0.0, 0.0, False, 1.0, 0.01)
+    assert late[S.MONITOR.outcome] == S.OUTCOME.timeout
+    # The kinematic world's monitor goes through it: a touchdown there is recorded so too.
+    ws, kts, kff = np.zeros(KW.N_WS), np.zeros(S.N_TS), np.zeros(4)
+    ws[KW.WORLD.belt_x] = -1.0 * U
+    KW.monitor(ws, kts, wp(), _rect(2.0, 0.24, 1.2), kff, np.zeros((4, 4)))
+    assert kts[S.MONITOR.touchdown] == 1.0 and kts[S.MONITOR.n_footfalls] == 1
+    assert kff[0] == pytest.approx(1.0 * U / 0.07)  # (belt_x + near) / stride
 
 
 def test_range_reads_the_near_face_ahead_then_nothing():

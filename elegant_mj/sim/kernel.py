@@ -18,7 +18,7 @@ import numpy as np
 from elegant_mj.controllers import layout as L
 from elegant_mj.controllers._jit import njit
 from elegant_mj.controllers.layout import numbered
-from elegant_mj.controllers.stepper import controller_step
+from elegant_mj.controllers.stepper import ControllerArrays, controller_step
 from elegant_mj.sim import sensing as S
 from elegant_mj.sim.native import call_model_data
 
@@ -82,6 +82,68 @@ END = numbered(EndSlots)
 N_E = len(END)
 
 
+class Leg(NamedTuple):
+    """What the physical loop steps (`run_trial`): MuJoCo's model and data, by address and by
+    the MjData arrays it reads and writes, and `LegPhysics`' index maps (`LegPhysics.leg()`)."""
+
+    step_fn: int
+    """`native.MJ_STEP`."""
+    m_ptr: int
+    d_ptr: int
+    sd: np.ndarray
+    ctrl: np.ndarray
+    act_dot: np.ndarray
+    qpos: np.ndarray
+    qvel: np.ndarray
+    act: np.ndarray
+    idx: np.ndarray
+    """Sensor addresses (`sensing.SENSOR`)."""
+    tp: np.ndarray
+    """Trial parameters (`sensing.TRIAL_PARAM`)."""
+    muscle: int
+    belt: int
+    knee_adr: int
+
+
+class Buffers(NamedTuple):
+    """What a trial's loop records, in either world: touchdown distances (S), reflex rows
+    (kind, t, cycle and, with a 4th column, the obstacle), cycle rows (`CYCLE`) and frames
+    (`FRAME`)."""
+
+    footfalls: np.ndarray
+    reflexes: np.ndarray
+    cycles: np.ndarray
+    frames: np.ndarray
+
+
+class Limits(NamedTuple):
+    """How long a trial's loop runs and what it logs, in either world."""
+
+    log_every: int
+    """A frame every this many steps; 0 logs none."""
+    max_steps: int
+    extra_steps: int
+    """Steps walked on after the trial's end (for figures of what follows)."""
+
+
+class Counts(NamedTuple):
+    """What a trial's loop returns, in either world, as a plain tuple: the runner makes it a
+    `Counts` (`Counts(*run_trial(...))`). Not returned as a NamedTuple by the compiled code,
+    whose boxing would call the tuple class's Python `__new__` with the GIL back: a pending
+    signal's handler runs there, raises, and numba, which does not check for that, crashes
+    (SIGSEGV on Ctrl-C mid-trial, tests/test_bad_input.py)."""
+
+    steps: int
+    """Steps run (the end plus `extra_steps`, at most `max_steps`)."""
+    cycles: int
+    frames: int
+    footfalls: int
+    """Touchdowns, and below reflexes, counted at the trial's end."""
+    reflexes: int
+    end: int
+    """The step at which the trial ended."""
+
+
 @njit
 def loop_end(max_steps: int) -> np.ndarray:
     e = np.zeros(N_E)
@@ -91,26 +153,35 @@ def loop_end(max_steps: int) -> np.ndarray:
 
 
 @njit
-def note_end(e: np.ndarray, k: int, extra_steps: int, n_ff: float, n_rf: float,
-             outcome: float) -> None:
-    """After step k: when the outcome first leaves "running", keep the counts and outcome
-    of the end, and walk on `extra_steps` more (for figures of what follows)."""
+def note_end(e: np.ndarray, k: int, extra_steps: int, ts: np.ndarray) -> None:
+    """After step k: when the monitor's outcome (`ts`, `sensing.MONITOR`) first leaves
+    "running", keep the counts and outcome of the end, and walk on `extra_steps` more."""
+    outcome = ts[S.MONITOR.outcome]
     if e[END.step] < 0 and outcome != S.OUTCOME.running:
         e[END.step] = k
         e[END.limit] = k + extra_steps
-        e[END.n_footfalls] = n_ff
-        e[END.n_reflex] = n_rf
+        e[END.n_footfalls] = ts[S.MONITOR.n_footfalls]
+        e[END.n_reflex] = ts[S.MONITOR.n_reflex]
         e[END.outcome] = outcome
 
 
 @njit
-def close_end(e: np.ndarray, k: int, n_ff: float, n_rf: float, outcome: float) -> float:
+def close_end(e: np.ndarray, k: int, ts: np.ndarray) -> None:
     """After the loop: the end is step k if the trial never ended (max_steps, or a non-finite
-    state); returns the trial's outcome (a divergence after the end still counts)."""
+    state); `ts` gets the trial's outcome (a divergence after the end still counts)."""
     if e[END.step] < 0:
-        note_end(e, k, 0, n_ff, n_rf, outcome)
+        note_end(e, k, 0, ts)
         e[END.step] = k
-    return e[END.outcome] if outcome >= 0.0 else outcome
+    if ts[S.MONITOR.outcome] >= 0.0:
+        ts[S.MONITOR.outcome] = e[END.outcome]
+
+
+@njit
+def counts(e: np.ndarray, k: int, n_cycles: int, n_frames: int
+           ) -> tuple[int, int, int, int, int, int]:
+    """The loop's `Counts`, as a plain tuple."""
+    return (k, n_cycles, n_frames, int(e[END.n_footfalls]), int(e[END.n_reflex]),
+            int(e[END.step]))
 
 
 @njit
@@ -118,7 +189,8 @@ def record_cycle(cycles: np.ndarray, n: int, s: np.ndarray, belt_x: float) -> in
     """Cycle n's row, if there is room: its burst length (bl while its burst is still on),
     Delta bl at the burst's end and the belt position; returns n + 1."""
     if n < cycles.shape[0]:
-        cycles[n, CYCLE.bl] = s[L.STATE.burst_len] if s[L.STATE.burst_len] >= 0 else s[L.STATE.bl]
+        burst = s[L.STATE.burst_len]
+        cycles[n, CYCLE.bl] = burst if burst >= 0 else s[L.STATE.bl]
         cycles[n, CYCLE.dbl] = s[L.STATE.burst_dbl]
         cycles[n, CYCLE.belt_x] = belt_x
     return n + 1
@@ -158,21 +230,19 @@ def write_controller_fields(f: np.ndarray, s: np.ndarray) -> None:
 
 
 @njit
-def run_trial(step_fn: int, m_ptr: int, d_ptr: int, sd: np.ndarray, ctrl: np.ndarray,
-              act_dot: np.ndarray, qpos: np.ndarray, qvel: np.ndarray, act: np.ndarray,
-              idx: np.ndarray, tp: np.ndarray, ts: np.ndarray, p: np.ndarray, s: np.ndarray,
-              stm: np.ndarray, trace_act: np.ndarray, w: np.ndarray, noise: np.ndarray,
-              footfalls: np.ndarray, reflexes: np.ndarray, cycles: np.ndarray,
-              frames: np.ndarray, log_every: int, max_steps: int, muscle: int, belt: int,
-              knee_adr: int, extra_steps: int) -> tuple[int, int, int, int, int, int]:
-    """Run one trial from the current MuJoCo state; `step_fn` is `native.MJ_STEP`.
+def run_trial(leg: Leg, ts: np.ndarray, ctl: ControllerArrays, buf: Buffers,
+              lim: Limits) -> tuple[int, int, int, int, int, int]:
+    """Run one trial from the current MuJoCo state, the monitor's state in `ts`.
 
-    Returns (steps, cycles, frames, footfalls, reflexes, steps_at_end): counts written, and the
-    step at which the trial ended. With `extra_steps` > 0 the leg walks on that many steps after
-    the trial's end (for figures of what follows); the counts of footfalls and reflexes, and
-    the outcome, are those at the end. `ts[MONITOR.outcome]` holds the outcome; a non-finite state
-    stops the loop with outcome -1.
+    Returns the counts written and the step at which the trial ended (`Counts`'s). With
+    `lim.extra_steps` > 0 the leg walks on that many steps after the trial's end (for figures
+    of what follows); the counts of footfalls and reflexes, and the outcome, are those at the
+    end. `ts[MONITOR.outcome]` holds the outcome; a non-finite state stops the loop with
+    outcome -1.
     """
+    step_fn, m_ptr, d_ptr, sd, ctrl, act_dot, qpos, qvel, act, idx, tp, muscle, belt, knee = leg
+    p, s, stm, trace, w, noise = ctl
+    cycles, frames = buf.cycles, buf.frames
     S.monitor_reset(ts, sd, idx, tp)
     # int64, not the literal 0: numba would otherwise compile controller_step a second time,
     # for Literal[int](0), before unifying the loop's type (about 1 s of a cold start).
@@ -181,11 +251,11 @@ def run_trial(step_fn: int, m_ptr: int, d_ptr: int, sd: np.ndarray, ctrl: np.nda
     n_frames = 0
     last_cycle = s[L.STATE.cycle]
     k = 0
-    e = loop_end(max_steps)
+    e = loop_end(lim.max_steps)
     while k < e[END.limit]:
         down = ts[S.MONITOR.down]
         nz = noise[k] if k < noise.shape[0] else 0.0
-        lift = controller_step(p, s, stm, trace_act, w, sd[idx[S.SENSOR.range]], down, reflex, nz)
+        lift = controller_step(p, s, stm, trace, w, sd[idx[S.SENSOR.range]], down, reflex, nz)
         if s[L.STATE.cycle] != last_cycle:
             last_cycle = s[L.STATE.cycle]
             n_cycles = record_cycle(cycles, n_cycles, s, sd[idx[S.SENSOR.belt_x]])
@@ -196,19 +266,17 @@ def run_trial(step_fn: int, m_ptr: int, d_ptr: int, sd: np.ndarray, ctrl: np.nda
         if not (math.isfinite(qpos[0]) and math.isfinite(qvel[0]) and math.isfinite(qpos[2])):
             ts[S.MONITOR.outcome] = -1.0
             break
-        reflex = S.monitor_step(sd, act_dot, idx, tp, ts, footfalls, reflexes)
-        if log_every > 0 and k % log_every == 0 and n_frames < frames.shape[0]:
-            write_frame(frames[n_frames], sd, act, qpos, idx, ts, knee_adr, lift)
+        reflex = S.monitor_step(sd, act_dot, idx, tp, ts, buf.footfalls, buf.reflexes)
+        if lim.log_every > 0 and k % lim.log_every == 0 and n_frames < frames.shape[0]:
+            write_frame(frames[n_frames], sd, act, qpos, idx, ts, knee, lift)
             write_controller_fields(frames[n_frames], s)
             n_frames += 1
-        note_end(e, k, extra_steps, ts[S.MONITOR.n_footfalls], ts[S.MONITOR.n_reflex],
-                 ts[S.MONITOR.outcome])
-    ts[S.MONITOR.outcome] = close_end(e, k, ts[S.MONITOR.n_footfalls], ts[S.MONITOR.n_reflex],
-                                 ts[S.MONITOR.outcome])
+        note_end(e, k, lim.extra_steps, ts)
+    close_end(e, k, ts)
     # The cycle in progress, if its burst has ended.
     if s[L.STATE.burst_len] >= 0 and n_cycles < cycles.shape[0]:
         n_cycles = record_cycle(cycles, n_cycles, s, sd[idx[S.SENSOR.belt_x]])
-    return k, n_cycles, n_frames, int(e[END.n_footfalls]), int(e[END.n_reflex]), int(e[END.step])
+    return counts(e, k, n_cycles, n_frames)
 
 
 @njit

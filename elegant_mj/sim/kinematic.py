@@ -22,7 +22,7 @@ import numpy as np
 from elegant_mj.controllers import layout as L
 from elegant_mj.controllers._jit import njit
 from elegant_mj.controllers.layout import REFLEX, numbered
-from elegant_mj.controllers.stepper import controller_step
+from elegant_mj.controllers.stepper import ControllerArrays, controller_step
 from elegant_mj.sim import kernel as K
 from elegant_mj.sim import sensing as S
 
@@ -60,27 +60,31 @@ N_O = len(BOX)
 
 
 class WorldSlots(NamedTuple):
-    """World state ws."""
+    """World state ws: the leg and the ground. The clock, stance, counts and outcome are the
+    monitor's (`sensing.MONITOR`), in a `ts` array as in the physical world."""
 
-    t: int
     flex: int
     dflex: int
     h: int
     belt_x: int
     belt_v: int
-    down: int
     episode: int
     """1 + the index of the obstacle the foot point is inside, 0 outside every one."""
-    n_footfalls: int
-    n_reflex: int
-    outcome: int
-    reflex: int
-    dist: int
-    touchdown: int
 
 
 WORLD = numbered(WorldSlots)
 N_WS = len(WORLD)
+
+
+class KinematicLeg(NamedTuple):
+    """What the kinematic loop steps (`run_kinematic_trial`), as `kernel.Leg` for the leg."""
+
+    wp: np.ndarray
+    """The world's parameters (`WORLD_PARAM`)."""
+    ws: np.ndarray
+    """The world's state (`WORLD`)."""
+    obs: np.ndarray
+    """Obstacle rows (`BOX`)."""
 
 
 @njit
@@ -120,18 +124,22 @@ def range_reading(belt_x: float, obs: np.ndarray) -> float:
 
 
 @njit
-def world_reset(ws: np.ndarray, wp: np.ndarray, obs: np.ndarray, belt_x: float) -> None:
-    """Start of a trial: foot down (Flex = 0), the belt at `belt_x`."""
+def world_reset(ws: np.ndarray, ts: np.ndarray, wp: np.ndarray, obs: np.ndarray,
+                belt_x: float) -> None:
+    """Start of a trial: foot down (Flex = 0), the belt at `belt_x`, the monitor's state
+    cleared with the stance and distance of the start."""
     ws[:] = 0.0
+    ts[:] = 0.0
     ws[WORLD.belt_x] = belt_x
-    ws[WORLD.down] = is_down(0.0, wp[WORLD_PARAM.ground_tol_m])
+    ts[S.MONITOR.down] = is_down(0.0, wp[WORLD_PARAM.ground_tol_m])
     near = obs[0, BOX.near] if obs.shape[0] > 0 else 0.0
-    ws[WORLD.dist] = (belt_x + near) / wp[WORLD_PARAM.stride_m]
+    ts[S.MONITOR.dist] = (belt_x + near) / wp[WORLD_PARAM.stride_m]
 
 
 @njit
-def world_step(ws: np.ndarray, wp: np.ndarray, lift: float) -> None:
-    """One Euler step of the muscle (eq. 1) and the ground (dx/dt = speed F, F = foot up)."""
+def world_step(ws: np.ndarray, wp: np.ndarray, lift: float, down: float) -> None:
+    """One Euler step of the muscle (eq. 1) and the ground (dx/dt = speed F, F = foot up);
+    `down` is the stance of the step before (`ts[MONITOR.down]`)."""
     dt = wp[WORLD_PARAM.dt]
     flex = ws[WORLD.flex]
     new = flex + dt / wp[WORLD_PARAM.tau_flex] * (lift - flex)
@@ -139,114 +147,101 @@ def world_step(ws: np.ndarray, wp: np.ndarray, lift: float) -> None:
     ws[WORLD.flex] = new
     # The ground moves while the foot was up during this step (the belt gate of the physical
     # loop also reads the stance of the step before).
-    v = 0.0 if ws[WORLD.down] > 0.0 else wp[WORLD_PARAM.speed_m]
+    v = 0.0 if down > 0.0 else wp[WORLD_PARAM.speed_m]
     ws[WORLD.belt_v] = -v
     ws[WORLD.belt_x] -= v * dt
     ws[WORLD.h] = foot_height(new, wp[WORLD_PARAM.hip_m])
-    ws[WORLD.t] += dt
 
 
 @njit
-def monitor(ws: np.ndarray, wp: np.ndarray, obs: np.ndarray, footfalls: np.ndarray,
-            reflexes: np.ndarray) -> int:
-    """Bookkeeping after one step, as `sensing.monitor_step` does for the leg; returns this
-    step's reflex event (0, pp or pe).
+def monitor(ws: np.ndarray, ts: np.ndarray, wp: np.ndarray, obs: np.ndarray,
+            footfalls: np.ndarray, reflexes: np.ndarray) -> int:
+    """Bookkeeping after one step into `ts` (`sensing.MONITOR`), as `sensing.monitor_step`
+    does for the leg; returns this step's reflex event (0, pp or pe).
 
     A contact episode is the foot point inside an obstacle's rectangle; at its onset the
     reflex is pp if the leg is flexing (dFlex/dt > 0), pe otherwise: one event per episode.
-    Touchdowns are recorded as signed distances from the foot to the first near face, in S;
-    the first one beyond the last far face clears the trial.
+    Touchdowns, clearing (past the last far face) and the timeout are `sensing.note_footing`'s,
+    measured from the first near face.
     """
-    t = ws[WORLD.t]
+    dt = wp[WORLD_PARAM.dt]
+    t = ts[S.MONITOR.t] + dt
+    ts[S.MONITOR.t] = t
+    ts[S.MONITOR.step] += 1.0
     h = ws[WORLD.h]
     bx = ws[WORLD.belt_x]
     j = inside(bx, h, obs)
     reflex = REFLEX.none
     if j >= 0 and ws[WORLD.episode] != j + 1:
         reflex = REFLEX.pp if ws[WORLD.dflex] > 0.0 else REFLEX.pe
-        ws[WORLD.n_reflex] = S.record_reflex(reflexes, int(ws[WORLD.n_reflex]), reflex, t,
-                                          wp[WORLD_PARAM.period], j)
+        ts[S.MONITOR.n_reflex] = S.record_reflex(reflexes, int(ts[S.MONITOR.n_reflex]), reflex,
+                                                 t, wp[WORLD_PARAM.period], j)
     ws[WORLD.episode] = j + 1
-    ws[WORLD.reflex] = reflex
+    ts[S.MONITOR.reflex] = reflex
 
     n_obs = obs.shape[0]
     near = obs[0, BOX.near] if n_obs > 0 else 0.0
-    dist = (bx + near) / wp[WORLD_PARAM.stride_m]
-    ws[WORLD.dist] = dist
-    down = is_down(h, wp[WORLD_PARAM.ground_tol_m])
-    ws[WORLD.touchdown] = 0.0
-    if down > 0.0 and ws[WORLD.down] == 0.0:
-        ws[WORLD.touchdown] = 1.0
-        n = int(ws[WORLD.n_footfalls])
-        if n < footfalls.shape[0]:
-            footfalls[n] = dist
-        ws[WORLD.n_footfalls] = n + 1
-        if n_obs > 0 and bx + obs[n_obs - 1, BOX.far] < 0.0 \
-                and ws[WORLD.outcome] == S.OUTCOME.running:
-            ws[WORLD.outcome] = S.OUTCOME.cleared
-    ws[WORLD.down] = down
-    if ws[WORLD.outcome] == S.OUTCOME.running \
-            and t >= wp[WORLD_PARAM.timeout_s] - 0.5 * wp[WORLD_PARAM.dt]:
-        ws[WORLD.outcome] = S.OUTCOME.timeout
+    S.note_footing(ts, footfalls, is_down(h, wp[WORLD_PARAM.ground_tol_m]),
+                   (bx + near) / wp[WORLD_PARAM.stride_m],
+                   n_obs > 0 and bx + obs[n_obs - 1, BOX.far] < 0.0,
+                   wp[WORLD_PARAM.timeout_s], dt)
     return reflex
 
 
 @njit
-def write_frame(f: np.ndarray, ws: np.ndarray, obs: np.ndarray, lift: float) -> None:
+def write_frame(f: np.ndarray, ws: np.ndarray, ts: np.ndarray, obs: np.ndarray,
+                lift: float) -> None:
     """One logged frame's world fields, in the physical loop's layout (`kernel.FRAME`)."""
-    f[K.FRAME.time] = ws[WORLD.t]
+    f[K.FRAME.time] = ts[S.MONITOR.t]
     f[K.FRAME.q] = ws[WORLD.flex]
     f[K.FRAME.qdot] = ws[WORLD.dflex]
     f[K.FRAME.flex] = ws[WORLD.flex]
     f[K.FRAME.foot_z] = ws[WORLD.h]
-    f[K.FRAME.down] = ws[WORLD.down]
+    f[K.FRAME.down] = ts[S.MONITOR.down]
     f[K.FRAME.belt_x] = ws[WORLD.belt_x]
     f[K.FRAME.belt_v] = ws[WORLD.belt_v]
     f[K.FRAME.range] = range_reading(ws[WORLD.belt_x], obs)
     f[K.FRAME.lift] = lift
     f[K.FRAME.obs_force] = 0.0  # the foot passes through: no force
     f[K.FRAME.obs_found] = 1.0 if ws[WORLD.episode] > 0.0 else 0.0
-    f[K.FRAME.dist] = ws[WORLD.dist]
+    f[K.FRAME.dist] = ts[S.MONITOR.dist]
     f[K.FRAME.knee] = -2.0 * ws[WORLD.flex]
-    f[K.FRAME.reflex] = ws[WORLD.reflex]
+    f[K.FRAME.reflex] = ts[S.MONITOR.reflex]
 
 
 @njit
-def run_kinematic_trial(wp: np.ndarray, ws: np.ndarray, obs: np.ndarray, p: np.ndarray,
-                        s: np.ndarray, stm: np.ndarray, trace_act: np.ndarray, w: np.ndarray,
-                        noise: np.ndarray, footfalls: np.ndarray, reflexes: np.ndarray,
-                        cycles: np.ndarray, frames: np.ndarray, log_every: int,
-                        max_steps: int, extra_steps: int
-                        ) -> tuple[int, int, int, int, int, int]:
-    """One trial from the state `world_reset` left; the counts and end step as
-    `kernel.run_trial` returns them, the outcome in `ws[WORLD.outcome]`."""
+def run_kinematic_trial(leg: KinematicLeg, ts: np.ndarray, ctl: ControllerArrays,
+                        buf: K.Buffers, lim: K.Limits) -> tuple[int, int, int, int, int, int]:
+    """One trial from the state `world_reset` left, as `kernel.run_trial` runs the leg: the
+    counts and end step it returns, the outcome in `ts[MONITOR.outcome]`."""
+    wp, ws, obs = leg
+    p, s, stm, trace, w, noise = ctl
+    cycles, frames = buf.cycles, buf.frames
     reflex = np.int64(0)
     n_cycles = 0
     n_frames = 0
     last_cycle = s[L.STATE.cycle]
     k = 0
-    e = K.loop_end(max_steps)
+    e = K.loop_end(lim.max_steps)
     while k < e[K.END.limit]:
         nz = noise[k] if k < noise.shape[0] else 0.0
-        lift = controller_step(p, s, stm, trace_act, w, range_reading(ws[WORLD.belt_x], obs),
-                               ws[WORLD.down], reflex, nz)
+        lift = controller_step(p, s, stm, trace, w, range_reading(ws[WORLD.belt_x], obs),
+                               ts[S.MONITOR.down], reflex, nz)
         if s[L.STATE.cycle] != last_cycle:
             last_cycle = s[L.STATE.cycle]
             n_cycles = K.record_cycle(cycles, n_cycles, s, ws[WORLD.belt_x])
-        world_step(ws, wp, lift)
+        world_step(ws, wp, lift, ts[S.MONITOR.down])
         k += 1
         if not math.isfinite(ws[WORLD.flex]):
-            ws[WORLD.outcome] = -1.0
+            ts[S.MONITOR.outcome] = -1.0
             break
-        reflex = monitor(ws, wp, obs, footfalls, reflexes)
-        if log_every > 0 and k % log_every == 0 and n_frames < frames.shape[0]:
-            write_frame(frames[n_frames], ws, obs, lift)
+        reflex = monitor(ws, ts, wp, obs, buf.footfalls, buf.reflexes)
+        if lim.log_every > 0 and k % lim.log_every == 0 and n_frames < frames.shape[0]:
+            write_frame(frames[n_frames], ws, ts, obs, lift)
             K.write_controller_fields(frames[n_frames], s)
             n_frames += 1
-        K.note_end(e, k, extra_steps, ws[WORLD.n_footfalls], ws[WORLD.n_reflex], ws[WORLD.outcome])
-    ws[WORLD.outcome] = K.close_end(e, k, ws[WORLD.n_footfalls], ws[WORLD.n_reflex],
-                                    ws[WORLD.outcome])
+        K.note_end(e, k, lim.extra_steps, ts)
+    K.close_end(e, k, ts)
     if s[L.STATE.burst_len] >= 0 and n_cycles < cycles.shape[0]:
         n_cycles = K.record_cycle(cycles, n_cycles, s, ws[WORLD.belt_x])
-    return (k, n_cycles, n_frames, int(e[K.END.n_footfalls]), int(e[K.END.n_reflex]),
-            int(e[K.END.step]))
+    return K.counts(e, k, n_cycles, n_frames)

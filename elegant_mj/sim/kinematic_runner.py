@@ -14,15 +14,14 @@ import math
 import numpy as np
 
 from elegant_mj.config import Config
-from elegant_mj.controllers import StepperParams
-from elegant_mj.errors import SimulationError
+from elegant_mj.controllers import ControllerArrays, StepperParams
 from elegant_mj.sim import course as C
+from elegant_mj.sim import kernel as K
 from elegant_mj.sim import kinematic as KW
-from elegant_mj.sim.cancel import between_trials
 from elegant_mj.sim.course import Course
 from elegant_mj.sim.literals import world_config
 from elegant_mj.sim.model import Obstacle
-from elegant_mj.sim.trial import RunnerCore, TrialResult
+from elegant_mj.sim.trial import RunnerCore
 from elegant_mj.sim.warm_up import run_loop
 
 HIP_HEIGHT_U = 6.0
@@ -105,29 +104,20 @@ class KinematicRunner(RunnerCore):
         self._hold(cfg, params, weights, seed, log_every, timeout_cycles, cfg.world.timestep)
         self.ws = np.zeros(KW.N_WS)
 
-    def run(self, d0: float, max_steps: int | None = None, extra_steps: int = 0,
-            course: Course | None = None) -> TrialResult:
-        """One trial from d0, as `TrialRunner.run`."""
-        between_trials()  # a cancelled unit stops here (sim.cancel)
+    def _place(self, course: Course) -> float:
+        self.physics.place(course)
+        return self.physics.timeout_s
+
+    def _start(self, d0: float) -> None:
         g = self.physics
-        st = self.stepper
-        limit = self.max_steps
-        if self.course_mode:
-            if course is None:
-                course = C.draw_course(self.cfg, st.seed, st.trials_started, g.stride_m)
-            g.place(course)
-            limit = min(limit, round(g.timeout_s / self.cfg.world.timestep) + 2)
-        elif course is not None:
-            raise ValueError("this runner was built for fixed obstacles, not courses")
-        wp = world_params(self.cfg, g.stride_m, g.timeout_s)
-        KW.world_reset(self.ws, wp, g.obs, g.start_belt_x(d0))
-        st.reset()
-        _steps, n_cycles, n_frames, n_ff, n_rf, end = run_loop(
-            KW.run_kinematic_trial, wp, self.ws, g.obs, st.p, st.s, st.stm, st.act_trace, st.w,
-            st.noise, self._footfalls, self._reflexes, self._cycles, self._frames,
-            self.log_every, limit if max_steps is None else max_steps, int(extra_steps))
-        code = int(self.ws[KW.WORLD.outcome])
-        if code < 0 or not np.all(np.isfinite(st.w)):
-            raise SimulationError(f"the kinematic world diverged (non-finite state) at "
-                                  f"t = {self.ws[KW.WORLD.t]:.3f} s {self._where(d0)}")
-        return self._result(d0, code, n_ff, n_rf, n_cycles, n_frames, end, course)
+        self._wp = world_params(self.cfg, g.stride_m, g.timeout_s)
+        KW.world_reset(self.ws, self._ts, self._wp, g.obs, g.start_belt_x(d0))
+
+    def _loop(self, ctl: ControllerArrays, buf: K.Buffers, lim: K.Limits) -> tuple[int, ...]:
+        leg = KW.KinematicLeg(self._wp, self.ws, self.physics.obs)
+        return run_loop(KW.run_kinematic_trial, leg, self._ts, ctl, buf, lim)
+
+    def _diverged(self, code: int) -> str | None:
+        if code < 0 or not np.all(np.isfinite(self.stepper.w)):
+            return "the kinematic world diverged (non-finite state)"
+        return None

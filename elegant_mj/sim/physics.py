@@ -12,8 +12,9 @@ from dm_control.mujoco.wrapper import MjModel
 
 from elegant_mj.config import Config
 from elegant_mj.sim import sensing as S
+from elegant_mj.sim.kernel import Leg
 from elegant_mj.sim.model import FIRST_OBSTACLE_LOCAL_M, XML_UNIT, Obstacle, build_model
-from elegant_mj.sim.native import profiling_timer
+from elegant_mj.sim.native import MJ_STEP, profiling_timer
 
 
 class LegPhysics(dm_mujoco.Physics):
@@ -107,6 +108,13 @@ class LegPhysics(dm_mujoco.Physics):
         self.reset()
         self.place_obstacle(d0_strides)
         self.after_reset()
+
+    def leg(self) -> Leg:
+        """The model, data and index maps as the compiled loop takes them (`kernel.run_trial`)."""
+        d = self.data.ptr
+        return Leg(MJ_STEP, self.model.ptr._address, d._address, d.sensordata, d.ctrl,
+                   d.act_dot, d.qpos, d.qvel, d.act, self.idx, self.tp, self.muscle_id,
+                   self.belt_id, self.knee_qpos)
 
     # ---- named helpers (the environment's obstacle force; the rangefinder, for tests) ------
     def range(self) -> float:

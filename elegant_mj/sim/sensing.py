@@ -161,6 +161,30 @@ def record_reflex(reflexes: np.ndarray, n: int, kind: int, t: float, period: flo
 
 
 @njit
+def note_footing(ts: np.ndarray, footfalls: np.ndarray, down: float, dist: float,
+                 past_far: bool, timeout_s: float, dt: float) -> None:
+    """Stance, distance, touchdowns and the end of the trial after a step at `ts[MONITOR.t]`,
+    for both worlds' monitors: `down` is this step's stance, `dist` the signed distance from
+    the foot to the near face (S), `past_far` whether the foot is beyond the last far face.
+
+    A touchdown (down now, up the step before) records `dist` in `footfalls`; the first one
+    past the far face clears the trial. A trial still running at `timeout_s` times out."""
+    ts[MONITOR.dist] = dist
+    ts[MONITOR.touchdown] = 0.0
+    if down > 0.0 and ts[MONITOR.down] == 0.0:
+        ts[MONITOR.touchdown] = 1.0
+        n = int(ts[MONITOR.n_footfalls])
+        if n < footfalls.shape[0]:
+            footfalls[n] = dist
+        ts[MONITOR.n_footfalls] = n + 1
+        if past_far and ts[MONITOR.outcome] == OUTCOME.running:
+            ts[MONITOR.outcome] = OUTCOME.cleared
+    ts[MONITOR.down] = down
+    if ts[MONITOR.outcome] == OUTCOME.running and ts[MONITOR.t] >= timeout_s - 0.5 * dt:
+        ts[MONITOR.outcome] = OUTCOME.timeout
+
+
+@njit
 def belt_command(down: float, tp: np.ndarray) -> float:
     """Belt velocity command, m/s: toward the leg while the foot is in the air, 0 in stance.
 
@@ -196,9 +220,8 @@ def monitor_step(sd: np.ndarray, act_dot: np.ndarray, idx: np.ndarray, tp: np.nd
     A reflex fires once per obstacle-contact episode, at its onset: paw placement (pp) if the
     muscle is flexing (dFlex/dt > 0, MuJoCo's act_dot), paw extension (pe) otherwise. A
     `reflexes` array with a 4th column also gets the index of the obstacle touched. An episode
-    ends when contact has been absent for `debounce` s. Touchdowns are recorded as signed
-    distances from the foot to the near face, in S; the first touchdown beyond the far face
-    clears the trial.
+    ends when contact has been absent for `debounce` s. Touchdowns, clearing and the timeout
+    are `note_footing`'s, which the kinematic world's monitor shares.
     """
     dt = tp[TRIAL_PARAM.dt]
     t = ts[MONITOR.t] + dt
@@ -213,8 +236,8 @@ def monitor_step(sd: np.ndarray, act_dot: np.ndarray, idx: np.ndarray, tp: np.nd
             ts[MONITOR.in_episode] = 1.0
             reflex = REFLEX.pp if act_dot[0] > 0.0 else REFLEX.pe
             j = contact_obstacle(sd, idx) if reflexes.shape[1] > 3 else -1
-            ts[MONITOR.n_reflex] = record_reflex(reflexes, int(ts[MONITOR.n_reflex]), reflex, t,
-                                            tp[TRIAL_PARAM.period], j)
+            ts[MONITOR.n_reflex] = record_reflex(reflexes, int(ts[MONITOR.n_reflex]), reflex,
+                                                 t, tp[TRIAL_PARAM.period], j)
         ts[MONITOR.last_seen] = t
         if ts[MONITOR.contact_since] < 0.0:
             ts[MONITOR.contact_since] = t
@@ -222,24 +245,13 @@ def monitor_step(sd: np.ndarray, act_dot: np.ndarray, idx: np.ndarray, tp: np.nd
             ts[MONITOR.outcome] = OUTCOME.failed
     else:
         ts[MONITOR.contact_since] = -1.0
-        if ts[MONITOR.in_episode] > 0.0 and t - ts[MONITOR.last_seen] >= tp[TRIAL_PARAM.debounce]:
+        if ts[MONITOR.in_episode] > 0.0 \
+                and t - ts[MONITOR.last_seen] >= tp[TRIAL_PARAM.debounce]:
             ts[MONITOR.in_episode] = 0.0
     ts[MONITOR.reflex] = reflex
 
     belt_x = sd[idx[SENSOR.belt_x]]
-    dist = (belt_x + tp[TRIAL_PARAM.near_local_m]) / tp[TRIAL_PARAM.stride_m]
-    ts[MONITOR.dist] = dist
-    down = foot_down(sd, idx, tp[TRIAL_PARAM.top_nz])
-    ts[MONITOR.touchdown] = 0.0
-    if down > 0.0 and ts[MONITOR.down] == 0.0:
-        ts[MONITOR.touchdown] = 1.0
-        n = int(ts[MONITOR.n_footfalls])
-        if n < footfalls.shape[0]:
-            footfalls[n] = dist
-        ts[MONITOR.n_footfalls] = n + 1
-        if belt_x + tp[TRIAL_PARAM.far_local_m] < 0.0 and ts[MONITOR.outcome] == OUTCOME.running:
-            ts[MONITOR.outcome] = OUTCOME.cleared
-    ts[MONITOR.down] = down
-    if ts[MONITOR.outcome] == OUTCOME.running and t >= tp[TRIAL_PARAM.timeout_s] - 0.5 * dt:
-        ts[MONITOR.outcome] = OUTCOME.timeout
+    note_footing(ts, footfalls, foot_down(sd, idx, tp[TRIAL_PARAM.top_nz]),
+                 (belt_x + tp[TRIAL_PARAM.near_local_m]) / tp[TRIAL_PARAM.stride_m],
+                 belt_x + tp[TRIAL_PARAM.far_local_m] < 0.0, tp[TRIAL_PARAM.timeout_s], dt)
     return reflex

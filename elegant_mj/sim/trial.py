@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 
 from elegant_mj.config import Config
-from elegant_mj.controllers import REFLEX_NAMES, ElegantStepper, StepperParams
+from elegant_mj.controllers import REFLEX_NAMES, ControllerArrays, ElegantStepper, StepperParams
 from elegant_mj.errors import SimulationError
 from elegant_mj.sim import course as C
 from elegant_mj.sim import kernel as K
@@ -17,7 +17,6 @@ from elegant_mj.sim import sensing as S
 from elegant_mj.sim.cancel import between_trials
 from elegant_mj.sim.course import Course
 from elegant_mj.sim.model import Obstacle
-from elegant_mj.sim.native import MJ_STEP
 from elegant_mj.sim.physics import LegPhysics
 from elegant_mj.sim.warm_up import run_loop
 
@@ -89,6 +88,9 @@ class RunnerCore:
         self._footfalls = np.zeros(max(S.MAX_FOOTFALLS, timeout_cycles + 16))
         self._reflexes = np.zeros((S.MAX_REFLEXES, 4))  # kind, t, cycle, obstacle
         self._cycles = np.zeros((timeout_cycles + 8, K.N_CYCLE_FIELDS))
+        self._ts = np.zeros(S.N_TS)
+        """The monitor's state (`sensing.MONITOR`): clock, stance, counts and outcome."""
+        self.step_s = step_s
 
     @property
     def weights(self) -> np.ndarray:
@@ -97,18 +99,63 @@ class RunnerCore:
     def _where(self, d0: float) -> str:
         return self.context or f"of a trial starting {d0:.3f} S from the obstacle"
 
-    def _result(self, d0: float, code: int, n_ff: int, n_rf: int, n_cycles: int,
-                n_frames: int, end: int, course: Course | None) -> TrialResult:
+    def run(self, d0: float, max_steps: int | None = None, extra_steps: int = 0,
+            course: Course | None = None) -> TrialResult:
+        """One trial from d0. `extra_steps` > 0 walks on after the trial's end, for figures:
+        frames and the per-cycle lists then include what follows; outcome, footfalls, reflexes
+        and physics_steps are those at the end. In course mode the trial runs `course`, by
+        default the one drawn from (seed, trial) for the stepper's next trial."""
+        between_trials()  # a cancelled unit stops here (sim.cancel)
+        st = self.stepper
+        limit = self.max_steps
+        if self.course_mode:
+            if course is None:
+                course = C.draw_course(self.cfg, st.seed, st.trials_started,
+                                       self.physics.stride_m)
+            limit = min(limit, round(self._place(course) / self.step_s) + 2)
+        elif course is not None:
+            raise ValueError("this runner was built for fixed obstacles, not courses")
+        self._start(d0)
+        st.reset()
+        n = K.Counts(*self._loop(
+            st.arrays, K.Buffers(self._footfalls, self._reflexes, self._cycles, self._frames),
+            K.Limits(self.log_every, limit if max_steps is None else max_steps,
+                     int(extra_steps))))
+        code = int(self._ts[S.MONITOR.outcome])
+        what = self._diverged(code)
+        if what is not None:
+            raise SimulationError(f"{what} at t = {self._ts[S.MONITOR.t]:.3f} s "
+                                  f"{self._where(d0)}")
+        return self._result(d0, code, n, course)
+
+    # What each world's runner supplies.
+    def _place(self, course: Course) -> float:
+        """Put `course` in the world; returns its timeout, s."""
+        raise NotImplementedError
+
+    def _start(self, d0: float) -> None:
+        """The world at the start of a trial from d0 (the monitor's state in `_ts`)."""
+        raise NotImplementedError
+
+    def _loop(self, ctl: ControllerArrays, buf: K.Buffers, lim: K.Limits) -> tuple[int, ...]:
+        """The world's compiled loop over one trial: `kernel.Counts`' fields."""
+        raise NotImplementedError
+
+    def _diverged(self, code: int) -> str | None:
+        """What diverged after a trial that ended with outcome `code`, or None."""
+        raise NotImplementedError
+
+    def _result(self, d0: float, code: int, n: K.Counts, course: Course | None) -> TrialResult:
         """The loop's buffers as the trial's `TrialResult` (reflex rows of kind, t, cycle,
         obstacle; cycle rows of `kernel.CYCLE`)."""
-        n_ff = min(n_ff, self._footfalls.shape[0])
-        n_rf = min(n_rf, self._reflexes.shape[0])
+        n_ff = min(n.footfalls, self._footfalls.shape[0])
+        n_rf = min(n.reflexes, self._reflexes.shape[0])
         events = [{"kind": REFLEX_NAMES[int(r[0])], "t": round(float(r[1]), 6),
                    "cycle": int(r[2])} for r in self._reflexes[:n_rf]]
         if course is not None:
             for r, row in zip(events, self._reflexes[:n_rf], strict=True):
                 r["obstacle"] = int(row[3])
-        cyc = self._cycles[:n_cycles]
+        cyc = self._cycles[:n.cycles]
         return TrialResult(
             d0=d0,
             outcome=S.OUTCOME_NAMES[code] if code else "running",
@@ -116,8 +163,8 @@ class RunnerCore:
             reflexes=events,
             bl=[float(x) for x in cyc[:, K.CYCLE.bl]],
             dbl=[float(x) for x in cyc[:, K.CYCLE.dbl]],
-            physics_steps=int(end),
-            frames=self._frames[:n_frames].copy() if self.log_every > 0 else None,
+            physics_steps=int(n.end),
+            frames=self._frames[:n.frames].copy() if self.log_every > 0 else None,
             course=course,
         )
 
@@ -140,40 +187,19 @@ class TrialRunner(RunnerCore):
             self.physics = LegPhysics.build(cfg, obstacles, stride_m=params.stride_m)
             timeout_cycles = cfg.trial.timeout_cycles
         self._hold(cfg, params, weights, seed, log_every, timeout_cycles, cfg.model.timestep)
-        self._ts = np.zeros(S.N_TS)
 
-    def run(self, d0: float, max_steps: int | None = None, extra_steps: int = 0,
-            course: Course | None = None) -> TrialResult:
-        """One trial from d0. `extra_steps` > 0 walks on after the trial's end, for figures:
-        frames and the per-cycle lists then include what follows; outcome, footfalls, reflexes
-        and physics_steps are those at the end. In course mode the trial runs `course`, by
-        default the one drawn from (seed, trial) for the stepper's next trial."""
-        between_trials()  # a cancelled unit stops here (sim.cancel)
-        ph = self.physics
-        st = self.stepper
-        limit = self.max_steps
-        if self.course_mode:
-            if course is None:
-                course = C.draw_course(self.cfg, st.seed, st.trials_started, ph.stride_m)
-            C.place(ph, course)
-            limit = min(limit, round(ph.tp[S.TRIAL_PARAM.timeout_s] / self.cfg.model.timestep) + 2)
-        elif course is not None:
-            raise ValueError("this runner was built for fixed obstacles, not courses")
-        ph.reset_trial(d0)
-        st.reset()
-        d = ph.data.ptr
-        m = ph.model.ptr
-        _steps, n_cycles, n_frames, n_ff, n_rf, end = run_loop(
-            K.run_trial, MJ_STEP, m._address, d._address, d.sensordata, d.ctrl, d.act_dot,
-            d.qpos, d.qvel, d.act, ph.idx, ph.tp, self._ts, st.p, st.s, st.stm, st.act_trace,
-            st.w, st.noise, self._footfalls, self._reflexes, self._cycles, self._frames,
-            self.log_every, limit if max_steps is None else max_steps, ph.muscle_id, ph.belt_id,
-            ph.knee_qpos, int(extra_steps))
-        bad = ph.diverged()
-        code = int(self._ts[S.MONITOR.outcome])
+    def _place(self, course: Course) -> float:
+        C.place(self.physics, course)
+        return float(self.physics.tp[S.TRIAL_PARAM.timeout_s])
+
+    def _start(self, d0: float) -> None:
+        self.physics.reset_trial(d0)
+
+    def _loop(self, ctl: ControllerArrays, buf: K.Buffers, lim: K.Limits) -> tuple[int, ...]:
+        return run_loop(K.run_trial, self.physics.leg(), self._ts, ctl, buf, lim)
+
+    def _diverged(self, code: int) -> str | None:
+        bad = self.physics.diverged()
         if bad is not None or code < 0:
-            raise SimulationError(
-                f"physics diverged ({bad or 'non-finite state'}) at "
-                f"t = {self._ts[S.MONITOR.t]:.3f} s {self._where(d0)}")
-        return self._result(d0, code, n_ff, n_rf, n_cycles, n_frames, end, course)
-
+            return f"physics diverged ({bad or 'non-finite state'})"
+        return None
