@@ -125,14 +125,14 @@ def _batch(plans: list[WorldPlan], *, resume: bool, workers: int | None, backend
     specs = [s for p in plans for s in p.specs]
     n_todo = sum(1 for u in specs if not (resume and is_finished(u)))
     timings: list[dict[str, Any]] = []
-    batch_start = time.time()
+    batch_start, t = time.time(), time.perf_counter()
     run_units(by_cost(specs), workers=workers, resume=resume, backend=backend,
               address=address, desc="reproduce: learning runs", progress=progress,
               timings=timings)
     batch_end = time.time()
     return {"backend": backend, "workers": workers, "resumed": resume,
             "batch_start": batch_start, "batch_end": batch_end,
-            "learning_runs_s": round(batch_end - batch_start, 2), "units": timings,
+            "learning_runs_s": round(time.perf_counter() - t, 2), "units": timings,
             "runs": len(specs), "run_now": n_todo}
 
 

@@ -195,7 +195,10 @@ def run_unit(spec: dict[str, Any]) -> dict[str, Any]:
         result["snapshots"] = snaps
     write_text_atomic(out / "unit.json", json.dumps(result, indent=2))
     post_steps = sum(int(r["physics_steps"]) for r in records)
+    # start/end place the unit among others (any host); busy_s is its own duration on a
+    # monotonic clock, which a wall-clock step of the machine does not change.
     result["timing"] = {"start": t_start, "end": time.time(), "pid": os.getpid(),
+                        "busy_s": round(time.perf_counter() - t0, 4),
                         "host": socket.gethostname(), "calibration_s": round(t_cal, 4),
                         "compile_s": round(t_ready, 4), "world": cfg.world.kind, "dir": spec["dir"],
                         "physics_steps": int(summary.physics_steps) + post_steps}

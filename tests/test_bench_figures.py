@@ -60,3 +60,20 @@ def test_one_batch_runs_the_long_physical_runs_first_and_kinematic_ones_last():
     specs = [spec("k600", "kinematic", 600), spec("p40", "physical", 40),
              spec("p60", "physical", 60), spec("k60", "kinematic", 60)]
     assert [s["name"] for s in by_cost(specs)] == ["p60", "p40", "k600", "k60"]
+
+
+def test_a_wall_clock_step_during_the_batch_changes_no_figure():
+    """Units' own durations and the batch's span are monotonic (busy_s, learning_runs_s):
+    a clock stepped 20 s forward mid-batch moves end times, not the limit or the idle time."""
+    from elegant_mj.bench.reproduce_bench import breakdown
+
+    units = _units(100.0, [5.0, 5.0], "physical", steps=500_000) + \
+        _units(105.0, [1.0, 3.0], "kinematic")
+    for u in units:
+        u["busy_s"] = u["end"] - u["start"]
+    units[-1]["end"] += 20.0
+    timing = {"units": units, "batch_start": 100.0, "batch_end": 128.0, "wall_s": 9.5,
+              "learning_runs_s": 8.0, "calibration_s": 0.0, "warm_up_s": 0.0,
+              "analysis_s": {"physical": 1.3}}
+    b = breakdown(timing, 10.0, 2, 1e-5)
+    assert (b["physics_limited_s"], b["idle_worker_s"], b["planning_s"]) == (7.0, 2.0, 0.2)

@@ -51,7 +51,8 @@ def concurrent_bare_step_s(cfg: Config, n: int) -> float:
 
 
 def _busy(units: list[dict[str, Any]]) -> float:
-    return sum(u["end"] - u["start"] for u in units)
+    """The units' own seconds (monotonic `busy_s`; end - start for older timing files)."""
+    return sum(u.get("busy_s", u["end"] - u["start"]) for u in units)
 
 
 def breakdown(timing: dict[str, Any], wall_s: float, workers: int,
@@ -68,7 +69,7 @@ def breakdown(timing: dict[str, Any], wall_s: float, workers: int,
     physical = [u for u in units if u.get("world", "physical") == "physical"]
     kinematic = [u for u in units if u.get("world", "physical") != "physical"]
     steps = int(sum(u["physics_steps"] for u in physical))
-    span = timing["batch_end"] - timing["batch_start"]
+    span = timing["learning_runs_s"]  # monotonic: a wall-clock step does not change it
     busy = _busy(units)
     last_end: dict[tuple[str, int], float] = {}
     for u in units:
