@@ -134,3 +134,47 @@ def test_a_finished_command_leaves_the_signals_ignored():
     finally:
         for s, h in old.items():
             signal.signal(s, h)
+
+
+def test_an_interrupt_that_a_library_swallows_still_ends_the_command(tmp_path):
+    # A SIGTERM 1 s after start once left `learn` running for over ten minutes, its
+    # handlers installed: the Interrupted was caught somewhere below (a ctypes callback, a
+    # bare `except:`). The command is ended with its code and line UNWIND_GRACE_S later.
+    from elegant_mj.cli.safety import UNWIND_GRACE_S
+
+    code = ("import sys, time\n"
+            "from elegant_mj.cli.safety import run_guarded\n"
+            "def swallowing(_):\n"
+            "    while True:\n"
+            "        try:\n"  # 'ready' from inside: the signal cannot land before the try
+            "            print('ready', flush=True)\n"
+            "            while True:\n"
+            "                time.sleep(0.05)\n"
+            "        except BaseException:\n"
+            "            pass\n"
+            "sys.exit(run_guarded(swallowing, None))\n")
+    p = subprocess.Popen([sys.executable, "-c", code], cwd=tmp_path, stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True)
+    assert p.stdout.readline().strip() == "ready"
+    t = time.monotonic()
+    p.send_signal(signal.SIGTERM)
+    err = p.communicate(timeout=UNWIND_GRACE_S + 60)[1]
+    assert p.returncode == 143, err
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert len(lines) == 1 and lines[0].startswith("elegant-mj: error: interrupted by SIGTERM")
+    assert UNWIND_GRACE_S - 0.5 < time.monotonic() - t < UNWIND_GRACE_S + 30
+
+
+def test_the_grace_timer_is_cancelled_when_the_command_returns():
+    # From the Python API (`elegant_mj.cli.main` in a notebook) the process lives on after
+    # an interrupted command: the timer must not end it later.
+    from elegant_mj.cli.safety import Interrupted, _Signals, run_guarded
+
+    sig = _Signals()
+    with pytest.raises(Interrupted):
+        sig(signal.SIGINT, None)
+    assert sig.timer is not None and sig.timer.is_alive()
+    sig.restore(False)
+    sig.timer.join(1.0)
+    assert not sig.timer.is_alive()
+    assert run_guarded(lambda _arg: 0, None) == 0

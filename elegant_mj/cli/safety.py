@@ -23,6 +23,8 @@ from typing import Any
 from elegant_mj.errors import ElegantError
 
 EXIT_CODES = {signal.SIGINT: 130, signal.SIGTERM: 143}
+UNWIND_GRACE_S = 10.0
+"""After a signal, the command has this long to unwind before it is ended with its code."""
 _DEBUG_ENV = "ELEGANT_MJ_DEBUG"
 _REASONS = {
     errno.ENOSPC: "no space left on the device (disk full)",
@@ -67,6 +69,8 @@ class _Signals:
         self.pid = os.getpid()
         self.first: int | None = None
         self.saved: dict[int, Any] = {}
+        self.timer: Any = None
+        """Set by the first signal; cancelled once the command has returned (`restore`)."""
 
     def __call__(self, signum: int, frame: object) -> None:
         if os.getpid() != self.pid:
@@ -79,7 +83,25 @@ class _Signals:
                 say(_interrupt_text(self.first))
             os._exit(EXIT_CODES[self.first])
         self.first = signum
+        self._watch(signum)
         raise Interrupted(signum)
+
+    def _watch(self, signum: int) -> None:
+        """Leave anyway if the command has not ended UNWIND_GRACE_S after the signal. A
+        library that catches every exception (a ctypes callback, a bare `except:`) can
+        swallow the Interrupted; once, a SIGTERM 1 s after start left `learn` running on
+        for over ten minutes, its handlers still installed. Unwinding itself takes a second
+        or two (pools are stopped at once, a Dask cluster closes in about 1.3 s)."""
+        import threading
+
+        def leave() -> None:
+            if not _said:
+                say(_interrupt_text(signum))
+            os._exit(EXIT_CODES[signum])
+
+        self.timer = threading.Timer(UNWIND_GRACE_S, leave)
+        self.timer.daemon = True
+        self.timer.start()
 
     def install(self) -> None:
         for s in EXIT_CODES:
@@ -89,6 +111,8 @@ class _Signals:
                 pass
 
     def restore(self, ignore: bool) -> None:
+        if self.timer is not None:  # the command unwound: `main()` may be called again
+            self.timer.cancel()
         for s, h in self.saved.items():
             # After a signal the process is on its way out with that signal's code: a late
             # second one must not kill it by the default action instead.
