@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from elegant_mj.config import Config, save_toml
+from elegant_mj.experiments.backend import Backend
 from elegant_mj.experiments.batch import run_units
 from elegant_mj.experiments.figures import pyplot
 from elegant_mj.experiments.units import unit_spec
@@ -283,9 +284,8 @@ def fig6_lines(s: dict[str, Any], path: Path) -> None:
     plt.close(fig)
 
 
-def run(cfg: Config, out: Path, seeds: int = 5, workers: int | None = None,
-        resume: bool = False, backend: str = "process", address: str | None = None,
-        progress: bool = True, heights: list[float] | tuple[float, ...] = HEIGHTS,
+def run(cfg: Config, out: Path, seeds: int = 5, backend: Backend = Backend(),
+        heights: list[float] | tuple[float, ...] = HEIGHTS,
         post_trials: int = 200, baseline_trials: int = 200,
         baseline_seeds: int = 1) -> dict[str, Any]:
     """Train each height for `cfg.run.trials` trials, record `post_trials` frozen trials."""
@@ -293,6 +293,5 @@ def run(cfg: Config, out: Path, seeds: int = 5, workers: int | None = None,
     save_toml(cfg, out / "config.toml")
     calibrate(cfg)  # once, before the workers, so that they share the cached calibration
     p = plan(cfg, out, seeds, heights, post_trials, baseline_trials, baseline_seeds)
-    run_units(all_specs(p), workers=workers, resume=resume, backend=backend, address=address,
-              desc="footstep-variance", progress=progress)
+    run_units(all_specs(p), backend, desc="footstep-variance")
     return analyse(cfg, out, p)

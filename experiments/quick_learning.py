@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from elegant_mj.config import Config, save_toml
+from elegant_mj.experiments.backend import Backend
 from elegant_mj.experiments.batch import run_units
 from elegant_mj.experiments.figures import pyplot
 from elegant_mj.experiments.units import unit_spec
@@ -176,15 +177,13 @@ def fig5(err: np.ndarray, path: Path, title: str = "Fig. 5") -> None:
     plt.close(fig)
 
 
-def run(cfg: Config, out: Path, seeds: int = 10, workers: int | None = None,
-        resume: bool = False, backend: str = "process", address: str | None = None,
-        progress: bool = True, figures: bool = True) -> dict[str, Any]:
+def run(cfg: Config, out: Path, seeds: int = 10, backend: Backend = Backend(),
+        figures: bool = True) -> dict[str, Any]:
     out.mkdir(parents=True, exist_ok=True)
     save_toml(cfg, out / "config.toml")
     calibrate(cfg)  # once, before the workers, so that they share the cached calibration
     specs = seed_specs(cfg, out, seeds)
-    results = run_units(specs, workers=workers, resume=resume, backend=backend,
-                        address=address, desc="quick-learning", progress=progress)
+    results = run_units(specs, backend, desc="quick-learning")
     dirs = [Path(s["dir"]) for s in specs]
     last = [int(r["summary"]["last_error_trial"]) for r in results]
     errs = [int(r["summary"]["errors_total"]) for r in results]

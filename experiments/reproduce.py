@@ -32,6 +32,7 @@ from typing import Any
 
 from elegant_mj.config import Config, save_toml
 from elegant_mj.experiments.analysis_pool import analysis_pool
+from elegant_mj.experiments.backend import Backend
 from elegant_mj.experiments.reproduce_sizes import (
     DIRS,
     EXP1_SCALE,
@@ -57,16 +58,15 @@ def _with(cfg: Config, trials: int, scale: float | None = None) -> Config:
     return c
 
 
-def reproduce(cfg: Config, out: Path, full: bool = False, workers: int | None = None,
-              backend: str = "process", address: str | None = None,
-              resume: bool = False, sizes: dict[str, dict[str, Any]] | None = None,
-              progress: bool = True) -> dict[str, Any]:
+def reproduce(cfg: Config, out: Path, full: bool = False, backend: Backend = Backend(),
+              sizes: dict[str, dict[str, Any]] | None = None) -> dict[str, Any]:
     from elegant_mj.experiments import columns as C
     from elegant_mj.sim.run_files import check_tree, refuse_overwrite
 
     t0 = time.perf_counter()
     sz = resolve_sizes(full, sizes)
     check_tree(out)
+    resume = backend.resume
     if not resume:
         refuse_overwrite(out, "reproduction")
     worlds = C.world_columns(cfg)
@@ -76,14 +76,13 @@ def reproduce(cfg: Config, out: Path, full: bool = False, workers: int | None = 
             if (out / C.DIRS[key]).exists():
                 check_resume(c, out / C.DIRS[key], sz)
     worlds.append(("physical", cfg))
-    run = {"workers": workers, "backend": backend, "address": address, "progress": progress}
     dirs = {key: out / C.DIRS[key] for key, _ in worlds[:-1]} | {"physical": out}
     plans = [(key, plan_world(c, dirs[key], sz)) for key, c in worlds]
-    batch = _batch([p for _, p in plans], resume=resume, **run)
+    batch = _batch([p for _, p in plans], backend)
     graded, analysis = {}, {}
     for key, plan in plans:
         t = time.perf_counter()
-        graded[key], _ = grade_world(plan, full=full, label=key, **run)
+        graded[key], _ = grade_world(plan, full=full, backend=backend, label=key)
         analysis[key] = round(time.perf_counter() - t, 2)
         if key != "physical":  # a kinematic column: a whole reproduction of its own
             _write(graded[key], plan.out)
@@ -97,7 +96,7 @@ def reproduce(cfg: Config, out: Path, full: bool = False, workers: int | None = 
         {**batch, "wall_s": round(wall, 2), "analysis_s": analysis,
          "calibration_s": round(sum(p.calibration_s for _, p in plans), 3),
          "warm_up_s": round(sum(p.warm_up_s for _, p in plans), 3)}, indent=2) + "\n")
-    if progress:
+    if backend.progress:
         print(f"reproduce: {batch['runs']} learning runs ({batch['run_now']} run now) in "
               f"{len(worlds)} world(s), {wall:.0f} s; report in {out / 'REPORT.md'}")
     return results
@@ -115,22 +114,19 @@ def _write(results: dict[str, Any], out: Path) -> None:
     write_text_atomic(out / "REPORT.html", R.to_html(blocks, "elegant_mj reproduction report"))
 
 
-def _batch(plans: list[WorldPlan], *, resume: bool, workers: int | None, backend: str,
-           address: str | None, progress: bool) -> dict[str, Any]:
+def _batch(plans: list[WorldPlan], backend: Backend) -> dict[str, Any]:
     """Every learning run of every world's plan in one batch (one pool, the longest first,
     the kinematic world's short runs filling the last gaps); the batch's timing."""
     from elegant_mj.experiments.batch import run_units
     from elegant_mj.experiments.units import is_finished
 
     specs = [s for p in plans for s in p.specs]
-    n_todo = sum(1 for u in specs if not (resume and is_finished(u)))
+    n_todo = sum(1 for u in specs if not (backend.resume and is_finished(u)))
     timings: list[dict[str, Any]] = []
     batch_start, t = time.time(), time.perf_counter()
-    run_units(by_cost(specs), workers=workers, resume=resume, backend=backend,
-              address=address, desc="reproduce: learning runs", progress=progress,
-              timings=timings)
+    run_units(by_cost(specs), backend, desc="reproduce: learning runs", timings=timings)
     batch_end = time.time()
-    return {"backend": backend, "workers": workers, "resumed": resume,
+    return {"backend": backend.kind, "workers": backend.workers, "resumed": backend.resume,
             "batch_start": batch_start, "batch_end": batch_end,
             "learning_runs_s": round(time.perf_counter() - t, 2), "units": timings,
             "runs": len(specs), "run_now": n_todo}
@@ -204,9 +200,9 @@ def by_cost(specs: list[dict[str, Any]]) -> list[dict[str, Any]]:
     return sorted(specs, key=unit_cost, reverse=True)
 
 
-def grade_world(plan: WorldPlan, *, full: bool, workers: int | None, backend: str = "process",
-                address: str | None = None, progress: bool = True, label: str = "physical",
-                figures: bool = True) -> tuple[dict[str, Any], list[Any]]:
+def grade_world(plan: WorldPlan, *, full: bool, backend: Backend = Backend(),
+                label: str = "physical", figures: bool = True
+                ) -> tuple[dict[str, Any], list[Any]]:
     """Analyse a plan whose learning runs are all finished and grade every claim: its results
     and the graded claims. Without `figures` the experiments' figures are not drawn (the
     sweep's points: drawing is most of a point's analysis); every number is the same."""
@@ -223,7 +219,7 @@ def grade_world(plan: WorldPlan, *, full: bool, workers: int | None, backend: st
     where = "" if label == "physical" else f" ({label})"
     # Every unit is finished now: the experiments' own `run` only analyses (resume=True).
     steps = tqdm(total=4, desc=f"reproduce{where}: analysis", unit="step",
-                 disable=not progress, dynamic_ncols=True)
+                 disable=not backend.progress, dynamic_ncols=True)
     try:
         for d, c in ((d2, c2), (d3, c3)):
             d.mkdir(parents=True, exist_ok=True)
@@ -238,12 +234,12 @@ def grade_world(plan: WorldPlan, *, full: bool, workers: int | None, backend: st
 
         if figures:
             pyplot()
-        with analysis_pool(workers) as ex:
+        with analysis_pool(backend.workers) as ex:
             f2 = ex.submit(E2.analyse, c2, d2, p2, figures)
             f3 = ex.submit(E3.analyse, c3, d3, p3, figures)
             replays = submit_replays(c1, d1, n1, ex)
-            s1 = E1.run(c1, d1, seeds=n1, workers=workers, resume=True,
-                        backend=backend, address=address, progress=False, figures=figures)
+            s1 = E1.run(c1, d1, seeds=n1, backend=backend.with_(resume=True, progress=False),
+                        figures=figures)
             s1["extra"] = finish_extras(c1, d1, n1, replays)  # every seed's replays
             write_text_atomic(d1 / "summary.json", json.dumps(s1, indent=2) + "\n")
             steps.update(1)

@@ -25,6 +25,7 @@ from typing import Any
 
 from elegant_mj.config import Config, save_toml, to_dict
 from elegant_mj.errors import ConfigError, ResumeError
+from elegant_mj.experiments.backend import Backend
 from elegant_mj.experiments.reproduce import WorldPlan, by_cost, grade_world, plan_world
 from elegant_mj.experiments.reproduce_sizes import resolve_sizes
 from elegant_mj.experiments.sweep_grid import (
@@ -122,18 +123,17 @@ def read_row(path: Path, plan_key: dict[str, Any]) -> dict[str, Any] | None:
     return row if key == plan_key else None
 
 
-def grade_point(p: dict[str, Any], plan: WorldPlan, *, resume: bool, workers: int | None,
-                backend: str, address: str | None) -> dict[str, Any]:
+def grade_point(p: dict[str, Any], plan: WorldPlan, *, backend: Backend) -> dict[str, Any]:
     """The point's row: every paper claim's verdict and per-seed share, and Experiment 1's
     learning numbers; kept in its point.json so that a resume need not grade it again."""
     key = {"config": to_dict(plan.cfg), "sizes": plan.sizes}
     path = plan.out / POINT_FILE
-    if resume:
+    if backend.resume:
         row = read_row(path, key)
         if row is not None:
             return row
-    results, claims = grade_world(plan, full=False, workers=workers, backend=backend,
-                                  address=address, progress=False, figures=False)
+    results, claims = grade_world(plan, full=False, backend=backend.with_(progress=False),
+                                  figures=False)
     s1 = results["quick_learning"]
     row = {"world": p["world"], "point": p["point"], "changes": p["changes"],
            "claims": [{"section": c.section, "claim": c.claim, "verdict": c.verdict,
@@ -146,8 +146,7 @@ def grade_point(p: dict[str, Any], plan: WorldPlan, *, resume: bool, workers: in
     return row
 
 
-def run_points(pts: list[dict[str, Any]], out: Path, sz: dict[str, Any], *, resume: bool,
-               workers: int | None, backend: str, address: str | None, progress: bool,
+def run_points(pts: list[dict[str, Any]], out: Path, sz: dict[str, Any], *, backend: Backend,
                desc: str) -> tuple[list[dict[str, Any]], list[dict[str, Any]], int]:
     """Every point's learning runs in one batch, then each point graded: the rows, the
     timings of the units run now, and the physics steps of all the points' training."""
@@ -158,15 +157,12 @@ def run_points(pts: list[dict[str, Any]], out: Path, sz: dict[str, Any], *, resu
     plans = plan_points(pts, out, sz)
     specs = [s for pl in plans for s in pl.specs]
     timings: list[dict[str, Any]] = []
-    done = run_units(by_cost(specs), workers=workers, resume=resume, backend=backend,
-                     address=address, desc=f"{desc}: learning runs", progress=progress,
-                     timings=timings)
+    done = run_units(by_cost(specs), backend, desc=f"{desc}: learning runs", timings=timings)
     steps = sum(int(u["summary"]["physics_steps"]) for u in done)
     rows = []
     for p, pl in tqdm(list(zip(pts, plans, strict=True)), desc=f"{desc}: grading points",
-                      unit="point", disable=not progress, dynamic_ncols=True):
-        rows.append(grade_point(p, pl, resume=resume, workers=workers, backend=backend,
-                                address=address))
+                      unit="point", disable=not backend.progress, dynamic_ncols=True):
+        rows.append(grade_point(p, pl, backend=backend))
     return rows, timings, steps
 
 
@@ -183,10 +179,8 @@ def previous_runs(out: Path) -> list[dict[str, Any]]:
 
 
 def sweep(cfg: Config, out: Path, *, full: bool = False, world: str = "physical",
-          workers: int | None = None, backend: str = "process", address: str | None = None,
-          resume: bool = False, sizes: dict[str, dict[str, Any]] | None = None,
-          grid: tuple[Axis, ...] = GRID, search: bool = False,
-          progress: bool = True) -> dict[str, Any]:
+          backend: Backend = Backend(), sizes: dict[str, dict[str, Any]] | None = None,
+          grid: tuple[Axis, ...] = GRID, search: bool = False) -> dict[str, Any]:
     """The one-at-a-time map (and with `search`, the search for a setting where every claim
     holds); returns results.json's content."""
     from elegant_mj.experiments import sweep_report
@@ -201,6 +195,7 @@ def sweep(cfg: Config, out: Path, *, full: bool = False, world: str = "physical"
         check_grid(world_base(cfg, w), grid)
     want = manifest(cfg, worlds, grid, sz)
     check_tree(out)
+    resume = backend.resume
     if resume:
         check_manifest(out, want)
     else:
@@ -209,9 +204,7 @@ def sweep(cfg: Config, out: Path, *, full: bool = False, world: str = "physical"
     save_toml(cfg, out / "config.toml")
     write_text_atomic(out / MANIFEST, json.dumps(want, indent=2) + "\n")
     pts = points(cfg, worlds, grid)
-    rows, timings, steps = run_points(pts, out, sz, resume=resume, workers=workers,
-                                      backend=backend, address=address, progress=progress,
-                                      desc="sweep")
+    rows, timings, steps = run_points(pts, out, sz, backend=backend, desc="sweep")
     results: dict[str, Any] = {
         "preset": "full" if full else "quick", "sizes": sz, "grid": grid_dict(grid),
         "worlds": list(worlds), "seed_offset": SEED_OFFSET, "training_physics_steps": steps,
@@ -221,12 +214,11 @@ def sweep(cfg: Config, out: Path, *, full: bool = False, world: str = "physical"
     if search:
         from elegant_mj.experiments.sweep_search import run_search
 
-        results["search"] = run_search(cfg, out, results, sz, full=full, workers=workers,
-                                       backend=backend, address=address, resume=resume,
-                                       progress=progress, timings=timings)
+        results["search"] = run_search(cfg, out, results, sz, full=full, backend=backend,
+                                       timings=timings)
         write_text_atomic(out / "search.json", json.dumps(results["search"], indent=2) + "\n")
     wall = time.perf_counter() - t0
-    this = {"wall_s": round(wall, 2), "workers": workers, "backend": backend,
+    this = {"wall_s": round(wall, 2), "workers": backend.workers, "backend": backend.kind,
             "resumed": resume, "search": search, "points": len(pts),
             "units_run_now": len(timings),
             "physics_steps_run_now": sum(int(t.get("physics_steps", 0)) for t in timings)}
@@ -235,7 +227,7 @@ def sweep(cfg: Config, out: Path, *, full: bool = False, world: str = "physical"
         {"wall_s_total": round(sum(r["wall_s"] for r in runs), 2), "runs": runs},
         indent=2) + "\n")
     sweep_report.write(results, out)
-    if progress:
+    if backend.progress:
         print(f"sweep: {len(pts)} points in {len(worlds)} world(s), {wall:.0f} s; report in "
               f"{out / 'REPORT.md'}")
     return results

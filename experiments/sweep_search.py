@@ -23,6 +23,7 @@ from typing import Any
 
 from elegant_mj.config import Config
 from elegant_mj.experiments import report as R
+from elegant_mj.experiments.backend import Backend
 from elegant_mj.experiments.sweep_report import decisive
 
 N_AXES = 2
@@ -53,8 +54,7 @@ def search_sizes(full: bool) -> dict[str, Any]:
 
 
 def run_search(cfg: Config, out: Path, results: dict[str, Any], sz: dict[str, Any], *,
-               full: bool, workers: int | None, backend: str, address: str | None,
-               resume: bool, progress: bool,
+               full: bool, backend: Backend,
                timings: list[dict[str, Any]] | None = None) -> list[dict[str, Any]]:
     """The search in every world of `results` (the map's); `sz` are the map's sizes, which
     the search uses only if the caller overrode them (tests), else the search's own.
@@ -75,8 +75,8 @@ def run_search(cfg: Config, out: Path, results: dict[str, Any], sz: dict[str, An
         pts = points(cfg, (world,), (), extra=combos)
         # Within the search (its own directory and sizes), a setting is one point however it
         # is reached; a resumed search keeps its finished runs and graded points.
-        rows, ran, steps = run_points(pts, out / "search", ssz, resume=True, workers=workers,
-                                      backend=backend, address=address, progress=progress,
+        rows, ran, steps = run_points(pts, out / "search", ssz,
+                                      backend=backend.with_(resume=True),
                                       desc=f"search ({world})")
         if timings is not None:
             timings.extend(ran)
@@ -85,8 +85,8 @@ def run_search(cfg: Config, out: Path, results: dict[str, Any], sz: dict[str, An
         final_cfg = copy.deepcopy(next(p["cfg"] for p in pts if p["point"] == best["point"]))
         final_cfg.run.seed = cfg.run.seed  # reproduce's own seeds, not the search's
         fdir = out / "search" / world / "final"
-        final = reproduce(final_cfg, fdir, full=full, workers=workers, backend=backend,
-                          address=address, resume=resume and fdir.exists(), progress=progress,
+        final = reproduce(final_cfg, fdir, full=full,
+                          backend=backend.with_(resume=backend.resume and fdir.exists()),
                           sizes=None if own else sz)
         found.append({
             "world": world, "axes": axes, "flips_per_axis": ranked, "sizes": ssz,

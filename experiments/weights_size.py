@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from elegant_mj.config import Config, save_toml
+from elegant_mj.experiments.backend import Backend
 from elegant_mj.experiments.batch import run_units
 from elegant_mj.experiments.figures import pyplot
 from elegant_mj.experiments.units import frozen_name, unit_spec
@@ -179,14 +180,12 @@ def fig7(s: dict[str, Any], weights: list[np.ndarray], path: Path) -> None:
     plt.close(fig)
 
 
-def run(cfg: Config, out: Path, seeds: int = 5, workers: int | None = None,
-        resume: bool = False, backend: str = "process", address: str | None = None,
-        progress: bool = True, scales: list[float] | tuple[float, ...] = SCALES,
+def run(cfg: Config, out: Path, seeds: int = 5, backend: Backend = Backend(),
+        scales: list[float] | tuple[float, ...] = SCALES,
         snapshots: list[int] | tuple[int, ...] = (), frozen_trials: int = 0) -> dict[str, Any]:
     out.mkdir(parents=True, exist_ok=True)
     save_toml(cfg, out / "config.toml")
     calibrate(cfg)
     p = plan(cfg, out, seeds, scales, snapshots, frozen_trials)
-    run_units(all_specs(p), workers=workers, resume=resume, backend=backend, address=address,
-              desc="weights-vs-size", progress=progress)
+    run_units(all_specs(p), backend, desc="weights-vs-size")
     return analyse(cfg, out, p)

@@ -185,6 +185,7 @@ def test_experiment_passes_backend_and_address(tmp_path, monkeypatch):
     monkeypatch.setattr(registry, "run_experiment", lambda *a, **kw: seen.update(kw))
     assert main(["experiment", "quick-learning", "--out", str(tmp_path / "e"), "--backend",
                  "dask", "--address", "tcp://127.0.0.1:8786"]) == 0
-    assert (seen["backend"], seen["address"]) == ("dask", "tcp://127.0.0.1:8786")
+    b = seen["backend"]
+    assert (b.kind, b.address, b.resume) == ("dask", "tcp://127.0.0.1:8786", False)
     assert main(["experiment", "quick-learning", "--out", str(tmp_path / "f")]) == 0
-    assert (seen["backend"], seen["address"]) == ("process", None)
+    assert (seen["backend"].kind, seen["backend"].address) == ("process", None)

@@ -18,6 +18,7 @@ import pytest
 
 from elegant_mj.errors import ConfigError, SimulationError
 from elegant_mj.experiments import report as R
+from elegant_mj.experiments.backend import Backend
 from elegant_mj.experiments.batch import run_units
 from elegant_mj.experiments.footstep_variance import bin_sds
 from elegant_mj.experiments.reproduce import SIZES_ENV, resolve_sizes
@@ -144,7 +145,7 @@ def test_dask_reproduce_matches_process(process_run, tmp_path):
     from elegant_mj.experiments.reproduce import reproduce
 
     out = tmp_path / "dask"
-    reproduce(Config(), out, workers=2, backend="dask", sizes=TINY, progress=False)
+    reproduce(Config(), out, backend=Backend("dask", workers=2, progress=False), sizes=TINY)
     assert (out / "results.json").read_text() == (process_run / "results.json").read_text()
     assert (out / "REPORT.md").read_text() == (process_run / "REPORT.md").read_text()
 
@@ -178,7 +179,7 @@ def test_interrupted_run_resumes_to_identical_results(process_run, tmp_path):
     untouched = units[-1]
     stamp = (untouched / "unit.json").stat().st_mtime_ns
 
-    reproduce(Config(), out, workers=2, resume=True, sizes=TINY, progress=False)
+    reproduce(Config(), out, backend=Backend(workers=2, resume=True, progress=False), sizes=TINY)
     assert (out / "results.json").read_text() == (process_run / "results.json").read_text()
     assert (out / "REPORT.md").read_text() == (process_run / "REPORT.md").read_text()
     assert (untouched / "unit.json").stat().st_mtime_ns == stamp  # finished units not re-run
@@ -225,10 +226,10 @@ def _die_or_raise_once(spec: dict[str, Any]) -> dict[str, Any]:
 def test_process_worker_death_is_a_clear_error_then_resume_continues(tmp_path):
     specs = _fake_specs(tmp_path, 4)
     with pytest.raises(SimulationError, match=r"worker process died.*--resume"):
-        run_units(specs, workers=2, resume=False, progress=False, fn=_die_on_u0)
+        run_units(specs, Backend(workers=2, progress=False), fn=_die_on_u0)
     done_before = [s["name"] for s in specs if is_finished(s)]
     assert "u0" not in done_before
-    results = run_units(specs, workers=2, resume=True, progress=False, fn=_finish)
+    results = run_units(specs, Backend(workers=2, resume=True, progress=False), fn=_finish)
     assert [r["name"] for r in results] == ["u0", "u1", "u2", "u3"]
     assert all(is_finished(s) for s in specs)
     for s in specs:  # units finished before the crash were not run again
@@ -268,7 +269,7 @@ def test_run_without_resume_drops_stale_trials(tmp_path):
     d.mkdir()
     (d / "trials.jsonl").write_text('{"trial": 1}\n')  # from some earlier, other run
     (d / "checkpoint.npz").write_bytes(b"stale")  # its checkpoint would stop a resume
-    run_units(specs, workers=1, resume=False, progress=False, fn=_finish)
+    run_units(specs, Backend(workers=1, progress=False), fn=_finish)
     assert not (d / "trials.jsonl").exists()
     assert not (d / "checkpoint.npz").exists()
 

@@ -12,9 +12,13 @@ import pytest
 
 from elegant_mj.config import Config, ConfigError
 from elegant_mj.errors import ResumeError
+from elegant_mj.experiments.backend import Backend
 from elegant_mj.experiments.studies import common as U
 from elegant_mj.experiments.studies import gating
 from elegant_mj.experiments.studies.run import insert_section, run_study, sizes
+
+ONE = Backend(workers=1, progress=False)
+ONE_RESUMED = ONE.with_(resume=True)
 
 
 def test_trials_to_criterion_and_measures():
@@ -87,7 +91,7 @@ TINY = {"gating": {"seeds": 2, "trials": 4, "scales": [1.2]},
 @pytest.mark.parametrize("name", ["gating", "course", "noise"])
 def test_study_writes_its_report_and_resumes_to_the_same_results(name, tmp_path):
     out = tmp_path / name
-    res = run_study(name, Config(), out, workers=1, progress=False, size_override=TINY[name])
+    res = run_study(name, Config(), out, backend=ONE, size_override=TINY[name])
     first = (out / "results.json").read_bytes()
     assert json.loads(first)["study"] == name == res["study"]
     report = (out / "REPORT.md").read_text()
@@ -96,7 +100,7 @@ def test_study_writes_its_report_and_resumes_to_the_same_results(name, tmp_path)
             assert (out / line.split("(")[1].rstrip(")")).is_file(), line
     assert (out / "config.toml").is_file() and (out / "REPORT.html").is_file()
     if name == "gating":
-        again = run_study(name, Config(), out, workers=1, resume=True, progress=False,
+        again = run_study(name, Config(), out, backend=ONE_RESUMED,
                           size_override=TINY[name])
         assert (out / "results.json").read_bytes() == first
         assert again == json.loads(first)
@@ -135,15 +139,15 @@ def test_refused_study_resume_writes_nothing(tmp_path):
     # plain --resume still continues the study that is on disk.
     out = tmp_path / "gating"
     sz = {"seeds": 2, "trials": 2, "scales": [1.2]}
-    run_study("gating", Config(), out, workers=1, progress=False, size_override=sz)
+    run_study("gating", Config(), out, backend=ONE, size_override=sz)
     before = (out / "config.toml").read_bytes()
     other = Config()
     other.controller.epsilon = 1.0
     with pytest.raises(ResumeError, match=r"controller\.epsilon"):
-        run_study("gating", other, out, workers=1, resume=True, progress=False,
+        run_study("gating", other, out, backend=ONE_RESUMED,
                   size_override=sz)
     assert (out / "config.toml").read_bytes() == before
-    run_study("gating", Config(), out, workers=1, resume=True, progress=False, size_override=sz)
+    run_study("gating", Config(), out, backend=ONE_RESUMED, size_override=sz)
 
 
 def _tree(root):
@@ -155,8 +159,8 @@ def test_study_without_resume_refuses_a_finished_directory(tmp_path):
     # Like experiment and reproduce: starting again over finished runs would wipe them.
     out = tmp_path / "gating"
     sz = {"seeds": 2, "trials": 2, "scales": [1.2]}
-    run_study("gating", Config(), out, workers=1, progress=False, size_override=sz)
+    run_study("gating", Config(), out, backend=ONE, size_override=sz)
     before = _tree(out)
     with pytest.raises(ResumeError, match=r"already holds 16 run\(s\) of a study.*--resume"):
-        run_study("gating", Config(), out, workers=1, progress=False, size_override=sz)
+        run_study("gating", Config(), out, backend=ONE, size_override=sz)
     assert _tree(out) == before

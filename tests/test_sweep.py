@@ -16,6 +16,7 @@ import pytest
 
 from elegant_mj.config import Config, validate
 from elegant_mj.errors import ConfigError, ResumeError
+from elegant_mj.experiments.backend import Backend
 from elegant_mj.experiments.reproduce import reproduce
 from elegant_mj.experiments.sweep import SEED_OFFSET, sweep, sweep_sizes
 from elegant_mj.experiments.sweep_grid import GRID, Axis, check_grid
@@ -35,8 +36,9 @@ def _cfg() -> Config:
 
 
 def _run(out: Path, resume: bool = False, grid: tuple[Axis, ...] = AXIS) -> dict:
-    return sweep(_cfg(), out, world="kinematic", workers=2, resume=resume, sizes=TINY,
-                 grid=grid, progress=False)
+    return sweep(_cfg(), out, world="kinematic",
+                 backend=Backend(workers=2, resume=resume, progress=False), sizes=TINY,
+                 grid=grid)
 
 
 @pytest.fixture(scope="module")
@@ -60,8 +62,8 @@ def test_a_point_is_graded_as_reproduce_grades_it(swept, tmp_path):
     cfg = _cfg()
     cfg.controller.epsilon = 1.0
     cfg.run.seed = SEED_OFFSET
-    rep = reproduce(cfg, tmp_path / "rep", sizes=sweep_sizes(False, TINY), workers=2,
-                    progress=False)
+    rep = reproduce(cfg, tmp_path / "rep", sizes=sweep_sizes(False, TINY),
+                    backend=Backend(workers=2, progress=False))
     from elegant_mj.experiments import report as R
 
     claims = [c for c in R.all_claims(rep) if not getattr(c, "setup", False)]
@@ -146,8 +148,8 @@ def test_the_search_grades_its_best_on_other_seeds(swept, tmp_path):
 
     out = _copy(swept, tmp_path)
     results = json.loads((out / "results.json").read_text())
-    found = run_search(_cfg(), out, results, sweep_sizes(False, TINY), full=False, workers=2,
-                       backend="process", address=None, resume=False, progress=False)
+    found = run_search(_cfg(), out, results, sweep_sizes(False, TINY), full=False,
+                       backend=Backend(workers=2, progress=False))
     (s,) = found
     assert s["axes"] == ["controller.epsilon"]
     assert {c["point"] for c in s["candidates"]} == {"default", "epsilon=1"}

@@ -4,14 +4,17 @@ flags, checks its paths and calls the library."""
 from __future__ import annotations
 
 import argparse
-import re
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from elegant_mj.cli.ownership import claim
 from elegant_mj.cli.paths import check_out_file, check_run_file
 from elegant_mj.config import Config, apply_overrides, load_toml, resolve, set_value, validate
 from elegant_mj.errors import ConfigError, ResumeError
 from elegant_mj.files import write_text_atomic, write_text_in_place
+
+if TYPE_CHECKING:
+    from elegant_mj.experiments.backend import Backend
 
 
 def _resolve(args: argparse.Namespace, base: Config | None = None, **fields: object) -> Config:
@@ -39,28 +42,13 @@ def _resume_base(args: argparse.Namespace, out: Path) -> Config | None:
     return load_toml(saved, what="the run's config file")
 
 
-def _workers(n: int | None) -> int | None:
-    if n is not None and n < 1:
-        raise ConfigError(f"--workers must be at least 1, got {n}")
-    return n
+def _backend(args: argparse.Namespace, progress: bool = True) -> Backend:
+    """The batch backend of `--backend`, `--workers`, `--address` and `--resume`, checked
+    (a bad value is one line, before any directory is claimed)."""
+    from elegant_mj.experiments.backend import Backend
 
-
-# tcp only: tls://, ucx:// and ws:// need a security or transport configuration this command
-# does not take, and ended in "internal error" inside Dask's client.
-_ADDRESS = re.compile(r"(tcp://)?([A-Za-z0-9_.-]+|\[[0-9A-Fa-f:.]+\]):(\d{1,5})")
-
-
-def _address(args: argparse.Namespace) -> str | None:
-    a = args.address
-    if a is None:
-        return None
-    if args.backend != "dask":
-        raise ConfigError("--address is a Dask scheduler address; it needs --backend dask")
-    m = _ADDRESS.fullmatch(a)
-    if m is None or not 1 <= int(m.group(3)) <= 65535:
-        raise ConfigError(f"--address {a!r} is not a tcp:// Dask scheduler address "
-                          f"(e.g. tcp://host:8786; other schemes are not supported)")
-    return a
+    return Backend(kind=args.backend, workers=args.workers, address=args.address,
+                   resume=bool(args.resume), progress=progress)
 
 
 def _prepare(cfg: Config) -> None:
@@ -115,57 +103,52 @@ def _learn(args: argparse.Namespace, out: Path) -> None:
 def _cmd_experiment(args: argparse.Namespace) -> None:
     from elegant_mj.experiments import registry
 
-    workers, address = _workers(args.workers), _address(args)
+    backend = _backend(args)
     with claim(args.out, f"experiment {args.name}") as out:
         cfg = _resolve(args, _resume_base(args, out), **{"run.trials": args.trials})
         if args.mcap:
             cfg.log.mcap = True
         _prepare(cfg)
-        registry.run_experiment(args.name, cfg, out, seeds=args.seeds, workers=workers,
-                                resume=args.resume, mcap=args.mcap, backend=args.backend,
-                                address=address)
+        registry.run_experiment(args.name, cfg, out, seeds=args.seeds, backend=backend,
+                                mcap=args.mcap)
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> None:
     from elegant_mj.experiments.reproduce import reproduce
 
-    workers, address = _workers(args.workers), _address(args)
+    backend = _backend(args)
     if args.extended:  # every study's sizes checked before the reproduction runs
         from elegant_mj.experiments.studies.run import all_sizes
 
         all_sizes(args.full)
     with claim(args.out, "reproduce") as out:
         cfg = _resolve(args, _resume_base(args, out))
-        reproduce(cfg, out, full=args.full, workers=workers, backend=args.backend,
-                  address=address, resume=args.resume)
+        reproduce(cfg, out, full=args.full, backend=backend)
         if args.extended:
             from elegant_mj.experiments.studies.run import extend_report
 
-            extend_report(cfg, out, full=args.full, workers=workers, backend=args.backend,
-                          address=address, resume=args.resume)
+            extend_report(cfg, out, full=args.full, backend=backend)
 
 
 def _cmd_study(args: argparse.Namespace) -> None:
     from elegant_mj.experiments.studies.run import run_study
 
-    workers, address = _workers(args.workers), _address(args)
+    backend = _backend(args, progress=not args.quiet)
     with claim(args.out, f"study {args.name}") as out:
         cfg = _resolve(args, _resume_base(args, out))
-        run_study(args.name, cfg, out, full=args.full, workers=workers, resume=args.resume,
-                  backend=args.backend, address=address, progress=not args.quiet)
+        run_study(args.name, cfg, out, full=args.full, backend=backend)
 
 
 def _cmd_sweep(args: argparse.Namespace) -> None:
     from elegant_mj.experiments.sweep import sweep
 
-    workers, address = _workers(args.workers), _address(args)
+    backend = _backend(args, progress=not args.quiet)
     world = args.world
     args.world = None  # "both" is not a world.kind: the sweep sets it per world
     with claim(args.out, "sweep") as out:
         cfg = _resolve(args, _resume_base(args, out))
-        sweep(cfg, out, full=args.full, world=world or cfg.world.kind, workers=workers,
-              backend=args.backend, address=address, resume=args.resume, search=args.search,
-              progress=not args.quiet)
+        sweep(cfg, out, full=args.full, world=world or cfg.world.kind, backend=backend,
+              search=args.search)
 
 
 def _cmd_model(args: argparse.Namespace) -> None:

@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 
 from elegant_mj.config import Config
-from elegant_mj.errors import ConfigError
+from elegant_mj.experiments.backend import Backend
 from elegant_mj.learners.compare import QUICK, parse_learners, run_compare
 from elegant_mj.learners.report import summarise, write_report
 
@@ -23,11 +23,10 @@ def compare_command(cfg: Config, args: argparse.Namespace, out: Path) -> None:
     if args.quick:
         cfg.trial.timeout_cycles = QUICK["timeout_cycles"]
         cfg.compare.eval_trials = QUICK["eval_trials"]
-    if args.workers < 1:
-        raise ConfigError(f"--workers must be at least 1, got {args.workers}")
-    run = run_compare(cfg, learners, seeds, budget, out, resume=args.resume,
+    backend = Backend(workers=args.workers, resume=bool(args.resume))  # the process pool
+    run = run_compare(cfg, learners, seeds, budget, out, backend=backend,
                       tune=args.tune and not args.quick, tune_budget=args.tune_budget,
-                      tune_seeds=args.tune_seeds, workers=args.workers)
+                      tune_seeds=args.tune_seeds)
     report = write_report(run, cfg, out)
     for r in summarise(run["results"]):
         t = r["trials_to_criterion"]["text"]

@@ -4,7 +4,8 @@ Optionally (`tune`) a small hyperparameter search first (`learners.tuning`): eac
 configurations run on tuning seeds disjoint from the reported ones, and the reported runs use
 each learner's best. Each unit writes its result file when it ends (atomically, so a kill
 leaves none or a whole one): DIR/tuning/LEARNER-cK-seedS.json and DIR/results/LEARNER-seedS.json.
-DIR/config.toml and DIR/compare.json hold the configuration and the settings. With `resume`
+DIR/config.toml and DIR/compare.json hold the configuration and the settings. With a resuming
+backend (`Backend.resume`)
 the finished units are read back and only the others run; other settings in the same DIR are
 refused, so that nothing on disk is mixed or lost.
 """
@@ -20,6 +21,7 @@ from typing import Any
 
 from elegant_mj.config import Config, apply_overrides, save_toml, to_dict, validate
 from elegant_mj.errors import ConfigError
+from elegant_mj.experiments.backend import Backend
 from elegant_mj.files import write_text_atomic
 from elegant_mj.learners.bln import run_bln
 from elegant_mj.learners.cmaes import run_cmaes
@@ -34,6 +36,8 @@ from elegant_mj.sim.calibration import Calibration, calibrate
 Learner = Callable[..., Evaluator]
 LEARNERS: dict[str, Learner] = {"bln": run_bln, "cmaes": run_cmaes, "es": run_es,
                                 "ppo": run_ppo, "ppo_bl": run_ppo_bl}
+TWO_PROCESSES = Backend(workers=2)
+"""The default: a pool of two processes."""
 QUICK = {"seeds": 1, "budget_trials": 100, "timeout_cycles": 10, "eval_trials": 20}
 """--quick: one seed, 100 trials per learner, no search, trials time out after 10 cycles
 instead of 25 (a clear takes about 6.4), the final policies run 20 held-out starts."""
@@ -70,11 +74,14 @@ def _check_dir(out: Path, now: dict[str, Any], resume: bool) -> None:
 
 
 def run_compare(cfg: Config, learners: Sequence[str], seeds: int, budget: int, out: Path, *,
-                resume: bool = False, tune: bool = False, tune_budget: int = 0,
-                tune_seeds: int = 1, workers: int | None = 2,
-                progress: bool = True) -> dict[str, Any]:
-    """Run (or, with `resume`, reuse) the search and every learner x seed. Returns
-    {"results": [...], "tuning": [...], "chosen": {learner: overrides}}."""
+                backend: Backend = TWO_PROCESSES, tune: bool = False, tune_budget: int = 0,
+                tune_seeds: int = 1) -> dict[str, Any]:
+    """Run (or, with `backend.resume`, reuse) the search and every learner x seed, on the
+    process pool of `backend.workers` (a comparison's units are not run directories, so it
+    has no Dask backend). Returns {"results": [...], "tuning": [...], "chosen": {learner:
+    overrides}}."""
+    if backend.kind != "process":
+        raise ConfigError(f"compare runs on the process pool only, not {backend.kind!r}")
     if seeds < 1 or budget < 1:
         raise ConfigError(f"--seeds and --budget-trials must be at least 1, got {seeds} and "
                           f"{budget}")
@@ -87,7 +94,7 @@ def run_compare(cfg: Config, learners: Sequence[str], seeds: int, budget: int, o
                 "tune": bool(tune), "tune_budget": tune_budget if tune else 0,
                 "tune_seeds": list(range(TUNE_SEED0, TUNE_SEED0 + tune_seeds)) if tune else []}
     now = {"settings": settings, "config": to_dict(cfg)}
-    _check_dir(out, now, resume)
+    _check_dir(out, now, backend.resume)
     for sub in ("results", "tuning"):
         (out / sub).mkdir(parents=True, exist_ok=True)
     save_toml(cfg, out / "config.toml")
@@ -110,14 +117,14 @@ def run_compare(cfg: Config, learners: Sequence[str], seeds: int, budget: int, o
                        list(ov), config_index=k)
                  for name in learners for k, ov in enumerate(TUNING.get(name, ()))
                  for s in settings["tune_seeds"]]
-        tuning = _run_all(specs, workers, "search", progress)
+        tuning = _run_all(specs, backend, "search")
         for name in learners:
             if name in TUNING:
                 chosen[name] = list(TUNING[name][best_config(tuning, name)])
     # Seed-major: a comparison stopped early has every learner at the same number of seeds.
     specs = [_spec(cfg, name, s, budget, out / "results" / f"{name}-seed{s}.json", chosen[name])
              for s in settings["seeds"] for name in learners]
-    results = _run_all(specs, workers, "runs", progress)
+    results = _run_all(specs, backend, "runs")
     return {"results": results, "tuning": tuning, "chosen": chosen, "settings": settings}
 
 
@@ -127,20 +134,20 @@ def _spec(cfg: Config, name: str, seed: int, budget: int, path: Path, overrides:
             "overrides": overrides, "config_index": config_index}
 
 
-def _run_all(specs: list[dict[str, Any]], workers: int | None, desc: str,
-             progress: bool) -> list[dict[str, Any]]:
+def _run_all(specs: list[dict[str, Any]], backend: Backend, desc: str
+             ) -> list[dict[str, Any]]:
     """Read the finished units' files, run the rest on the process pool; in spec order."""
     done = {s["path"]: _checked(s) for s in specs if Path(s["path"]).exists()}
     todo = [s for s in specs if s["path"] not in done]
     if todo:
-        if workers == 1 or len(todo) == 1:
+        if backend.workers == 1 or len(todo) == 1:
             for s in todo:
                 done[s["path"]] = run_learner_unit(s)
         else:
             from elegant_mj.experiments.pool import run_on_processes
 
-            for rec in run_on_processes(todo, workers, desc=desc, progress=progress,
-                                        fn=run_learner_unit):
+            for rec in run_on_processes(todo, backend.workers, desc=desc,
+                                        progress=backend.progress, fn=run_learner_unit):
                 done[rec["path"]] = rec
     return [done[s["path"]] for s in specs]
 

@@ -19,6 +19,7 @@ import numpy as np
 from elegant_mj.config import Config, set_value
 from elegant_mj.config.declare import COUNT, Range
 from elegant_mj.errors import ConfigError
+from elegant_mj.experiments.backend import Backend
 from elegant_mj.files import write_text_atomic
 
 SEEDS = Range(2, COUNT.hi)
@@ -76,15 +77,13 @@ def run_study_unit(spec: dict[str, Any]) -> dict[str, Any]:
     return result
 
 
-def run(specs: list[dict[str, Any]], workers: int | None, resume: bool, backend: str,
-        address: str | None, desc: str, progress: bool) -> None:
+def run(specs: list[dict[str, Any]], backend: Backend, desc: str) -> None:
     from elegant_mj.experiments.batch import run_units
 
     # Longest runs first, so that the pool does not end waiting on one straggler.
     by_cost = sorted(specs, key=lambda u: u["config"]["run"]["trials"] + u["post_trials"],
                      reverse=True)
-    run_units(by_cost, workers=workers, resume=resume, backend=backend, address=address,
-              desc=desc, progress=progress, fn=run_study_unit)
+    run_units(by_cost, backend, desc=desc, fn=run_study_unit)
     for s in specs:  # a unit finished under other test settings is not this one
         done = json.loads((Path(s["dir"]) / "unit.json").read_text())
         if done.get("post_changes") != s.get("post_changes"):

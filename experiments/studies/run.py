@@ -17,6 +17,7 @@ from typing import Any
 from elegant_mj.config import Config
 from elegant_mj.errors import ConfigError
 from elegant_mj.experiments import report as R
+from elegant_mj.experiments.backend import Backend
 from elegant_mj.experiments.sizes import env_layer, resolve
 from elegant_mj.experiments.studies import common as U
 from elegant_mj.experiments.studies import course, gating, noise
@@ -48,9 +49,8 @@ def all_sizes(full: bool) -> dict[str, dict[str, Any]]:
     return {name: sizes(name, full) for name in STUDIES}
 
 
-def run_study(name: str, cfg: Config, out: Path, full: bool = False, workers: int | None = None,
-              resume: bool = False, backend: str = "process", address: str | None = None,
-              progress: bool = True, size_override: dict[str, Any] | None = None
+def run_study(name: str, cfg: Config, out: Path, full: bool = False,
+              backend: Backend = Backend(), size_override: dict[str, Any] | None = None
               ) -> dict[str, Any]:
     if name not in STUDIES:
         raise ConfigError(f"unknown study {name!r} (choose from {', '.join(STUDIES)})")
@@ -60,9 +60,9 @@ def run_study(name: str, cfg: Config, out: Path, full: bool = False, workers: in
     from elegant_mj.sim.run_files import check_tree, refuse_overwrite
 
     check_tree(out)
-    if not resume:
+    if not backend.resume:
         refuse_overwrite(out, "study")
-    if resume:
+    else:
         # Before anything is written: a refused resume must leave the saved config.toml as it
         # was, or the next plain --resume would compare its units against the refused settings.
         from elegant_mj.sim.run_files import check_same_run
@@ -75,7 +75,7 @@ def run_study(name: str, cfg: Config, out: Path, full: bool = False, workers: in
     prepare_loop(cfg)  # forked workers inherit the compiled loop
     calibrate(cfg)  # once, before the workers, so that they share the cached calibration
     specs = mod.plan(cfg, out, sz)
-    U.run(specs, workers, resume, backend, address, f"study {name}: learning runs", progress)
+    U.run(specs, backend, f"study {name}: learning runs")
     res = mod.analyse(cfg, out, sz)
     res["preset"] = "full" if full else "quick"
     U.write_results(out, res)
@@ -94,38 +94,35 @@ def run_study(name: str, cfg: Config, out: Path, full: bool = False, workers: in
     write_text_atomic(out / "REPORT.md", R.to_markdown(blocks))
     write_text_atomic(out / "REPORT.html", R.to_html(blocks, TITLES[name]))
     wall = time.perf_counter() - t0
-    timing: dict[str, Any] = {"wall_s": round(wall, 2), "runs": len(specs), "backend": backend,
-                              "workers": workers, "resumed": resume}
+    timing: dict[str, Any] = {"wall_s": round(wall, 2), "runs": len(specs),
+                              "backend": backend.kind, "workers": backend.workers,
+                              "resumed": backend.resume}
     if name == "course":
         # Kept out of results.json and the report, which a resumed run reproduces byte for byte.
         timing["placement_cost"] = course.placement_cost(cfg)
     write_text_atomic(out / "timing.json", json.dumps(timing, indent=2) + "\n")
-    if progress:
+    if backend.progress:
         print(f"study {name}: {len(specs)} learning runs, {wall:.0f} s; report in "
               f"{out / 'REPORT.md'}")
     return res
 
 
-def beyond_the_paper(cfg: Config, out: Path, full: bool, workers: int | None, resume: bool,
-                     backend: str, address: str | None, progress: bool = True
-                     ) -> list[R.Block]:
+def beyond_the_paper(cfg: Config, out: Path, full: bool, backend: Backend) -> list[R.Block]:
     """Run the three studies under `out/studies/NAME`; the report section "Beyond the paper"."""
     blocks: list[R.Block] = [R.heading("Beyond the paper", 2), R.para(
         "Three studies the paper motivates but never ran (MODEL.md §7): whether the gate of "
         "eq. 2 is what makes learning quick, cluttered terrain, and noisy vision. Each has its "
         "own report, results.json and runs under `studies/`.")]
     for name, mod in STUDIES.items():
-        res = run_study(name, cfg, out / "studies" / name, full=full, workers=workers,
-                        resume=resume, backend=backend, address=address, progress=progress)
+        res = run_study(name, cfg, out / "studies" / name, full=full, backend=backend)
         blocks += mod.blocks(res, prefix=f"studies/{name}/", level=3)
     return blocks
 
 
-def extend_report(cfg: Config, out: Path, full: bool, workers: int | None, resume: bool,
-                  backend: str, address: str | None, progress: bool = True) -> None:
+def extend_report(cfg: Config, out: Path, full: bool, backend: Backend) -> None:
     """`reproduce --extended`: the studies, and their section inserted into the reproduction's
     REPORT.md and REPORT.html (before its method notes, or at the end)."""
-    blocks = beyond_the_paper(cfg, out, full, workers, resume, backend, address, progress)
+    blocks = beyond_the_paper(cfg, out, full, backend)
     md = out / "REPORT.md"
     write_text_atomic(md, insert_section(md.read_text() if md.exists() else "",
                                  R.to_markdown(blocks), "\n## Method notes"))
