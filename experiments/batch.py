@@ -6,22 +6,25 @@ between the two, so that neither backend imports the other or this dispatcher (n
 
 from __future__ import annotations
 
+import functools
 from typing import Any
 
 from elegant_mj.experiments.backend import Backend
 from elegant_mj.experiments.units import (
+    Unit,
     UnitFn,
     check_finished_files,
     check_unit_files,
     clear_stale,
     is_finished,
     load_unit,
+    on_wire,
     run_unit,
     with_calibrations,
 )
 
 
-def run_units(specs: list[dict[str, Any]], backend: Backend = Backend(resume=True), *,
+def run_units(specs: list[Unit], backend: Backend = Backend(resume=True), *,
               desc: str = "runs", fn: UnitFn = run_unit,
               timings: list[dict[str, Any]] | None = None) -> list[dict[str, Any]]:
     """Run every unfinished unit (every unit without `backend.resume`) on `backend`; return
@@ -40,17 +43,19 @@ def run_units(specs: list[dict[str, Any]], backend: Backend = Backend(resume=Tru
             check_finished_files(s)
     for s in todo:
         clear_stale(s, resume)
-    todo = with_calibrations(todo)
+    # On the wire as plain dicts (Unit.to_dict), rebuilt and checked by the worker.
+    wire = [u.to_dict() for u in with_calibrations(todo)]
+    shipped = functools.partial(on_wire, fn)
     done: list[dict[str, Any]] = []
-    if todo and backend.kind == "dask":
+    if wire and backend.kind == "dask":
         from elegant_mj.experiments.dask_backend import run_on_dask
 
-        done = run_on_dask(todo, workers=backend.workers, address=backend.address, desc=desc,
-                           progress=backend.progress, fn=fn)
-    elif todo:
+        done = run_on_dask(wire, workers=backend.workers, address=backend.address, desc=desc,
+                           progress=backend.progress, fn=shipped)
+    elif wire:
         from elegant_mj.experiments.pool import run_on_processes
 
-        done = run_on_processes(todo, backend.workers, desc, backend.progress, fn)
+        done = run_on_processes(wire, backend.workers, desc, backend.progress, shipped)
     if timings is not None:
         timings.extend(r["timing"] for r in done if isinstance(r, dict) and "timing" in r)
     return [load_unit(s) for s in specs]

@@ -25,7 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from elegant_mj.errors import ConfigError, SimulationError
-from elegant_mj.experiments.units import UnitFn, is_finished, run_unit
+from elegant_mj.experiments.units import Unit, WireFn, is_finished, run_shipped_unit
 from elegant_mj.files import remove_tree, write_bytes_atomic
 from elegant_mj.sim.cancel import Cancelled, stop_when
 
@@ -136,7 +136,7 @@ def _freeze_once() -> None:
         _frozen.append(True)
 
 
-def run_shipped(spec: dict[str, Any], fn: UnitFn, token: str) -> dict[str, Any]:
+def run_shipped(spec: dict[str, Any], fn: WireFn, token: str) -> dict[str, Any]:
     """On a worker: run the unit in a scratch directory; return its result and its files."""
     _freeze_once()
     scratch = scratch_dir(spec, token)
@@ -172,9 +172,11 @@ def _absolute(spec: dict[str, Any]) -> dict[str, Any]:
 
 def run_on_dask(todo: list[dict[str, Any]], workers: int | None = None,
                 address: str | None = None, desc: str = "runs", progress: bool = True,
-                fn: UnitFn = run_unit, retries: int = RETRIES) -> list[dict[str, Any]]:
-    """Run every spec of `todo` as one Dask task; return what `fn` returned, in order of
-    completion, when all have finished (their files written into their directories).
+                fn: WireFn = run_shipped_unit, retries: int = RETRIES
+                ) -> list[dict[str, Any]]:
+    """Run every spec of `todo` (a unit's wire form, `Unit.to_dict()`) as one Dask task; return
+    what `fn` returned, in order of completion, when all have finished (their files written
+    into their directories).
 
     Every unit is waited for even after one fails, so that all that can finish are saved
     for `--resume`; then the first failure is raised.
@@ -223,7 +225,7 @@ def run_on_dask(todo: list[dict[str, Any]], workers: int | None = None,
         raise SimulationError(f"{len(failures)} of {len(specs)} runs failed; first, {name}: "
                               f"{type(exc).__name__}: {exc}; finished runs are saved, "
                               "continue with --resume") from exc
-    missing = [s["dir"] for s in specs if not is_finished(s)]
+    missing = [s["dir"] for s in specs if not is_finished(Unit.from_dict(s))]
     if missing:
         raise SimulationError(f"the Dask workers finished but {missing[0]} (and "
                               f"{len(missing) - 1} more) holds no finished unit; continue "

@@ -26,7 +26,7 @@ from elegant_mj.config import Config, save_toml
 from elegant_mj.experiments.backend import Backend
 from elegant_mj.experiments.batch import run_units
 from elegant_mj.experiments.figures import pyplot
-from elegant_mj.experiments.units import unit_spec
+from elegant_mj.experiments.units import Unit, unit_spec
 from elegant_mj.files import save_figure, write_text_atomic
 from elegant_mj.sim.calibration import calibrate
 from elegant_mj.sim.model import OBSTACLE_HEIGHT_U
@@ -75,8 +75,8 @@ def plan(cfg: Config, out: Path, seeds: int, heights: list[float] | tuple[float,
          post_trials: int = 200, baseline_trials: int = 200,
          baseline_seeds: int = 1) -> dict[str, Any]:
     """The units of the experiment: trained (+ frozen recording) and baseline, per height."""
-    trained: list[list[dict[str, Any]]] = []
-    baseline: list[list[dict[str, Any]]] = []
+    trained: list[list[Unit]] = []
+    baseline: list[list[Unit]] = []
     for h in heights:
         row = []
         for s in range(seeds):
@@ -98,7 +98,7 @@ def plan(cfg: Config, out: Path, seeds: int, heights: list[float] | tuple[float,
             "post_trials": post_trials, "baseline_trials": baseline_trials}
 
 
-def all_specs(p: dict[str, Any]) -> list[dict[str, Any]]:
+def all_specs(p: dict[str, Any]) -> list[Unit]:
     return [s for row in p["trained"] + p["baseline"] for s in row]
 
 
@@ -150,7 +150,7 @@ def analyse(cfg: Config, out: Path, p: dict[str, Any], figures: bool = True) -> 
         error_trials.append([])
         outcomes: dict[str, int] = {}
         for j, spec in enumerate(row):
-            d = Path(spec["dir"])
+            d = Path(spec.dir)
             train = _records(d / "trials.jsonl")
             post = _records(d / "post.jsonl") if p["post_trials"] else []
             sds, cnt = bin_sds(_footfalls(post))
@@ -167,7 +167,7 @@ def analyse(cfg: Config, out: Path, p: dict[str, Any], figures: bool = True) -> 
     bcounts = np.zeros((len(heights), max(bseeds, 1), nb), dtype=int)
     for i, row in enumerate(p["baseline"]):
         for j, spec in enumerate(row):
-            sds, cnt = bin_sds(_footfalls(_records(Path(spec["dir"]) / "trials.jsonl")))
+            sds, cnt = bin_sds(_footfalls(_records(Path(spec.dir) / "trials.jsonl")))
             bsd[i, j], bcounts[i, j] = sds, cnt
     st = _stats(sd)
     bst = _stats(bsd)

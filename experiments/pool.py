@@ -15,7 +15,7 @@ from typing import Any
 
 from elegant_mj.errors import SimulationError
 from elegant_mj.experiments.lifeline import die_with_parent
-from elegant_mj.experiments.units import UnitFn, run_unit
+from elegant_mj.experiments.units import WireFn, run_shipped_unit
 
 
 class StoppablePool(ProcessPoolExecutor):
@@ -64,7 +64,8 @@ def _start_worker(parent: int, worlds: tuple[str, ...]) -> None:
 
 
 def run_on_processes(todo: list[dict[str, Any]], workers: int | None, desc: str = "runs",
-                     progress: bool = True, fn: UnitFn = run_unit) -> list[dict[str, Any]]:
+                     progress: bool = True, fn: WireFn = run_shipped_unit
+                     ) -> list[dict[str, Any]]:
     """Run every spec of `todo` on a process pool; return what `fn` returned, in order of
     completion. Raises SimulationError if a worker process dies."""
     from tqdm import tqdm

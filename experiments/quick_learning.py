@@ -20,7 +20,7 @@ from elegant_mj.config import Config, save_toml
 from elegant_mj.experiments.backend import Backend
 from elegant_mj.experiments.batch import run_units
 from elegant_mj.experiments.figures import pyplot
-from elegant_mj.experiments.units import unit_spec
+from elegant_mj.experiments.units import Unit, unit_spec
 from elegant_mj.files import save_figure, write_text_atomic
 from elegant_mj.sim import kernel as K
 from elegant_mj.sim.calibration import calibrate, params_for
@@ -29,7 +29,7 @@ from elegant_mj.sim.trial import TrialResult
 from elegant_mj.sim.world import make_runner, step_s
 
 
-def seed_specs(cfg: Config, out: Path, seeds: int, prefix: str = "seed") -> list[dict[str, Any]]:
+def seed_specs(cfg: Config, out: Path, seeds: int, prefix: str = "seed") -> list[Unit]:
     """Seeds run.seed, run.seed + 1, ... (directories `seed-000`, ... by position)."""
     return [unit_spec(cfg, out, f"{prefix}-{s:03d}", changes={"run.seed": cfg.run.seed + s})
             for s in range(seeds)]
@@ -184,7 +184,7 @@ def run(cfg: Config, out: Path, seeds: int = 10, backend: Backend = Backend(),
     calibrate(cfg)  # once, before the workers, so that they share the cached calibration
     specs = seed_specs(cfg, out, seeds)
     results = run_units(specs, backend, desc="quick-learning")
-    dirs = [Path(s["dir"]) for s in specs]
+    dirs = [Path(u.dir) for u in specs]
     last = [int(r["summary"]["last_error_trial"]) for r in results]
     errs = [int(r["summary"]["errors_total"]) for r in results]
     timeouts = [int(r["summary"]["outcomes"].get("timeout", 0)) for r in results]

@@ -44,6 +44,7 @@ from elegant_mj.experiments.reproduce_sizes import (
     resolve_sizes,
 )
 from elegant_mj.experiments.seed_replays import finish_extras, submit_replays
+from elegant_mj.experiments.units import Unit
 from elegant_mj.files import write_text_atomic
 
 __all__ = ["FULL", "QUICK", "SIZES_ENV", "WorldPlan", "by_cost", "check_resume", "grade_world",
@@ -134,7 +135,7 @@ def _batch(plans: list[WorldPlan], backend: Backend) -> dict[str, Any]:
 
 def _write_timing(plan: WorldPlan, batch: dict[str, Any], analysis_s: float) -> None:
     """A world's own timing.json: its units of the shared batch, its planning and analysis."""
-    dirs = {s["dir"] for s in plan.specs}
+    dirs = {s.dir for s in plan.specs}
     units = [u for u in batch["units"] if u.get("dir") in dirs]
     write_text_atomic(plan.out / "timing.json", json.dumps(
         {**batch, "units": units, "runs": len(plan.specs), "analysis_s": analysis_s,
@@ -156,7 +157,7 @@ class WorldPlan:
     dirs: tuple[Path, Path, Path]
     plans: tuple[dict[str, Any], dict[str, Any]]
     """Experiments 2 and 3's plans."""
-    specs: list[dict[str, Any]]
+    specs: list[Unit]
     warm_up_s: float = 0.0
     calibration_s: float = 0.0
 
@@ -195,7 +196,7 @@ def plan_world(cfg: Config, out: Path, sz: dict[str, Any]) -> WorldPlan:
     return WorldPlan(cfg, out, sz, (c1, c2, c3), (d1, d2, d3), (p2, p3), specs, t_warm, t_cal)
 
 
-def by_cost(specs: list[dict[str, Any]]) -> list[dict[str, Any]]:
+def by_cost(specs: list[Unit]) -> list[Unit]:
     """Longest runs first, so that the pool does not end waiting on one long straggler."""
     return sorted(specs, key=unit_cost, reverse=True)
 
@@ -267,10 +268,9 @@ KINEMATIC_TRIAL_COST = 1 / 80
 second, at load 28-30), for ordering a batch that holds both worlds' runs."""
 
 
-def unit_cost(u: dict[str, Any]) -> float:
+def unit_cost(u: Unit) -> float:
     """A unit's trials (training, recording and frozen tests), in physical trials."""
-    frozen = u.get("frozen")
-    tests = int(frozen["trials"]) * (len(u.get("snapshots", [])) + 1) if frozen else 0
-    trials = int(u["config"]["run"]["trials"]) + int(u["post_trials"]) + tests
-    kinematic = u["config"].get("world", {}).get("kind") == "kinematic"
+    tests = u.frozen_trials * (len(u.snapshots) + 1)
+    trials = int(u.config["run"]["trials"]) + u.post_trials + tests
+    kinematic = u.config.get("world", {}).get("kind") == "kinematic"
     return trials * KINEMATIC_TRIAL_COST if kinematic else float(trials)

@@ -1,9 +1,10 @@
 """Units of work: one whole learning run each (learning is sequential within a run).
 
-A unit is described by a plain dict (picklable, JSON-able) so that it can be shipped to a
-process pool or a Dask worker; the MuJoCo model is built inside the worker. Each unit writes
-its own run directory; a unit whose directory holds a complete `summary.json` is finished and
-is skipped on resume.
+A unit is a frozen `Unit`. It travels to a process-pool or Dask worker as `Unit.to_dict()`
+(plain, picklable, JSON-able) and is rebuilt there by `Unit.from_dict`, which refuses a key it
+does not know, so a misspelt one is an error and not a silently missing setting; the MuJoCo
+model is built inside the worker. Each unit writes its own run directory; a unit whose
+directory holds a `unit.json` of these very settings is finished and is skipped on resume.
 """
 
 from __future__ import annotations
@@ -15,17 +16,80 @@ import socket
 import time
 import tomllib
 from collections.abc import Callable, Mapping
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
 from elegant_mj.config import PRESETS, Config, merge_dict, set_value, to_dict, validate
-from elegant_mj.errors import ResumeError, SimulationError
+from elegant_mj.errors import ConfigError, ResumeError, SimulationError
 from elegant_mj.files import remove, save_npy, write_text_atomic
 from elegant_mj.sim.runner import RUN_FILES
 
 
+@dataclass(frozen=True)
+class Unit:
+    """One learning run of a batch, into its own directory."""
+
+    config: dict[str, Any]
+    """The run's configuration (`config.to_dict`); `unit.json` must record the same."""
+    dir: str
+    name: str
+    post_trials: int = 0
+    """Trials with learning off after training, recorded in `post.jsonl` (Experiment 2; the
+    studies' frozen test with `post_changes`)."""
+    snapshots: tuple[int, ...] = ()
+    """Training lengths after which the weights are kept (`weights-at-NNNN.npy`)."""
+    frozen_trials: int = 0
+    """The frozen test's trials after every snapshot and the end (`frozen-at-NNNN.jsonl`);
+    0: none."""
+    post_changes: dict[str, Any] | None = None
+    """A study's test settings (dotted keys) for its `post_trials`; None: not a study's test."""
+    calibration: dict[str, Any] | None = None
+    """The configuration's calibration, computed once by the batch (`with_calibrations`)."""
+
+    @property
+    def frozen(self) -> dict[str, int] | None:
+        """The frozen test as `unit.json` records it."""
+        return {"trials": self.frozen_trials} if self.frozen_trials else None
+
+    def to_dict(self) -> dict[str, Any]:
+        """The wire form: the settings that are set (the keys of the old plain-dict units)."""
+        d: dict[str, Any] = {"config": self.config, "dir": self.dir, "name": self.name,
+                             "post_trials": self.post_trials}
+        if self.snapshots:
+            d["snapshots"] = list(self.snapshots)
+        if self.frozen is not None:
+            d["frozen"] = self.frozen
+        if self.post_changes is not None:
+            d["post_changes"] = dict(self.post_changes)
+        if self.calibration is not None:
+            d["calibration"] = self.calibration
+        return d
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> Unit:
+        """A unit from its wire form; an unknown or missing key is a ConfigError."""
+        unknown = sorted(set(d) - _WIRE_KEYS)
+        missing = sorted({"config", "dir", "name"} - set(d))
+        if unknown or missing:
+            raise ConfigError(f"not a unit: unknown key(s) {unknown}, missing {missing}")
+        frozen = d.get("frozen")
+        if frozen is not None and set(frozen) != {"trials"}:
+            raise ConfigError(f"a unit's 'frozen' is {{'trials': N}}, got {frozen!r}")
+        return cls(config=d["config"], dir=str(d["dir"]), name=str(d["name"]),
+                   post_trials=int(d.get("post_trials", 0)),
+                   snapshots=tuple(int(t) for t in d.get("snapshots", ())),
+                   frozen_trials=int(frozen["trials"]) if frozen else 0,
+                   post_changes=d.get("post_changes"), calibration=d.get("calibration"))
+
+
+_WIRE_KEYS = {"config", "dir", "name", "post_trials", "snapshots", "frozen", "post_changes",
+              "calibration"}
+
+
 def unit_spec(cfg: Config, out: Path, name: str, post_trials: int = 0,
-              changes: Mapping[str, Any] | None = None) -> dict[str, Any]:
+              changes: Mapping[str, Any] | None = None, *, snapshots: tuple[int, ...] = (),
+              frozen_trials: int = 0, post_changes: Mapping[str, Any] | None = None) -> Unit:
     """A learning run of `cfg`, with `changes` (dotted keys, e.g. {"run.seed": 3}) applied to a
     copy, into `out/name`; `post_trials` more trials with learning off follow it (for footstep
     statistics after convergence), written to `post.jsonl`."""
@@ -33,12 +97,17 @@ def unit_spec(cfg: Config, out: Path, name: str, post_trials: int = 0,
         cfg = copy.deepcopy(cfg)
         for key, value in changes.items():
             set_value(cfg, key, value)
-    return {"config": to_dict(cfg), "dir": str(out / name), "name": name,
-            "post_trials": post_trials}
+    return Unit(to_dict(cfg), str(out / name), name, post_trials, tuple(snapshots),
+                frozen_trials, None if post_changes is None else dict(post_changes))
 
 
-def is_finished(spec: dict[str, Any]) -> bool:
-    p = Path(spec["dir"]) / "unit.json"
+def on_wire(fn: UnitFn, spec: dict[str, Any]) -> dict[str, Any]:
+    """On a worker: `fn` on the unit shipped as `spec` (`Unit.to_dict()`)."""
+    return fn(Unit.from_dict(spec))
+
+
+def is_finished(unit: Unit) -> bool:
+    p = Path(unit.dir) / "unit.json"
     if not p.exists():
         return False
     try:
@@ -47,15 +116,14 @@ def is_finished(spec: dict[str, Any]) -> bool:
         return False
     if not isinstance(done, dict):
         return False
-    snaps = spec.get("snapshots", [])
-    frozen = spec.get("frozen")
-    return (done.get("config") == spec["config"]
-            and done.get("post_trials") == spec["post_trials"]
+    snaps = list(unit.snapshots)
+    return (done.get("config") == unit.config
+            and done.get("post_trials") == unit.post_trials
             and done.get("snapshots", []) == snaps
-            and done.get("frozen") == frozen
+            and done.get("frozen") == unit.frozen
             and all((p.parent / _snapshot(t)).exists() for t in snaps)
             and all((p.parent / frozen_name(t)).exists()
-                    for t in (frozen_lengths(spec) if frozen else ())))
+                    for t in (frozen_lengths(unit) if unit.frozen_trials else ())))
 
 
 FROZEN_SEED_OFFSET = 5_000_011
@@ -66,14 +134,14 @@ one test."""
 
 
 def frozen_name(trials: int) -> str:
-    """The frozen test's trials after `trials` training trials (spec "frozen")."""
+    """The frozen test's trials after `trials` training trials (`Unit.frozen_trials`)."""
     return f"frozen-at-{trials:04d}.jsonl"
 
 
-def frozen_lengths(spec: dict[str, Any]) -> list[int]:
+def frozen_lengths(unit: Unit) -> list[int]:
     """The training lengths after which a unit with a frozen test runs it: every snapshot and
     the end of training."""
-    return [*(int(t) for t in spec.get("snapshots", [])), int(spec["config"]["run"]["trials"])]
+    return [*unit.snapshots, int(unit.config["run"]["trials"])]
 
 
 def frozen_replay(cfg: Config, cal: Any, weights: Any, n: int, seed: int,
@@ -100,49 +168,51 @@ def frozen_replay(cfg: Config, cal: Any, weights: Any, n: int, seed: int,
 
 
 def _snapshot(trials: int) -> str:
-    """The weights after `trials` trials of a run that keeps snapshots (spec "snapshots")."""
+    """The weights after `trials` trials of a run that keeps snapshots (`Unit.snapshots`)."""
     return f"weights-at-{trials:04d}.npy"
 
 
-def config_of(spec: dict[str, Any]) -> Config:
-    cfg = PRESETS[spec["config"].get("preset", "default")]()
-    merge_dict(cfg, spec["config"])
+def config_of(unit: Unit) -> Config:
+    cfg = PRESETS[unit.config.get("preset", "default")]()
+    merge_dict(cfg, unit.config)
     return validate(cfg)
 
 
-UnitFn = Callable[[dict[str, Any]], dict[str, Any]]
+UnitFn = Callable[[Unit], dict[str, Any]]
+WireFn = Callable[[dict[str, Any]], dict[str, Any]]
+"""What a backend runs: a function of a unit's wire form (`on_wire`, `run_shipped_unit`)."""
 
 
-def _calibration(cfg: Config, spec: dict[str, Any]) -> Any:
-    """The calibration the client computed and shipped with the spec, if it is this
+def _calibration(cfg: Config, unit: Unit) -> Any:
+    """The calibration the client computed and shipped with the unit, if it is this
     configuration's; else this machine's cached (or a fresh) one."""
     from elegant_mj.config import physics_key
     from elegant_mj.sim.calibration import Calibration, calibrate
 
-    shipped = spec.get("calibration")
+    shipped = unit.calibration
     if shipped and shipped.get("key") == physics_key(cfg):
         return Calibration(**shipped)
     return calibrate(cfg)
 
 
-def with_calibrations(specs: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """The specs, each carrying its calibration, computed (or read from the cache) here once
+def with_calibrations(units: list[Unit]) -> list[Unit]:
+    """The units, each carrying its calibration, computed (or read from the cache) here once
     per physics key: no worker, local or remote, calibrates again."""
     from elegant_mj.config import physics_key
     from elegant_mj.sim.calibration import calibrate
 
     cals: dict[str, dict[str, Any]] = {}
     out = []
-    for s in specs:
-        cfg = config_of(s)
+    for u in units:
+        cfg = config_of(u)
         key = physics_key(cfg)
         if key not in cals:
             cals[key] = calibrate(cfg).to_dict()
-        out.append({**s, "calibration": cals[key]})
+        out.append(replace(u, calibration=cals[key]))
     return out
 
 
-def run_unit(spec: dict[str, Any]) -> dict[str, Any]:
+def run_unit(unit: Unit) -> dict[str, Any]:
     """Run one unit in this process; returns its summary (also written to `unit.json`) and,
     under "timing", where its seconds went (not written: it differs from run to run)."""
     import numpy as np
@@ -153,12 +223,12 @@ def run_unit(spec: dict[str, Any]) -> dict[str, Any]:
 
     t_start = time.time()
     t0 = time.perf_counter()
-    cfg = config_of(spec)
-    cal = _calibration(cfg, spec)
+    cfg = config_of(unit)
+    cal = _calibration(cfg, unit)
     t_cal = time.perf_counter() - t0
     t_ready = prepare_loop(cfg)  # load or compile, once per process
-    out = Path(spec["dir"])
-    snaps = [int(t) for t in spec.get("snapshots", [])]
+    out = Path(unit.dir)
+    snaps = list(unit.snapshots)
 
     def keep_snapshot(trial: int, _res: Any, w: np.ndarray) -> None:
         if trial in snaps:
@@ -173,23 +243,23 @@ def run_unit(spec: dict[str, Any]) -> dict[str, Any]:
         for name in _RUN_FILES:
             remove(out / name)
         summary = learn(cfg, out, resume=False, on_trial=keep_snapshot, calibration=cal)
-    result: dict[str, Any] = {"name": spec["name"], "summary": summary.to_dict()}
-    n_post = int(spec.get("post_trials", 0))
+    result: dict[str, Any] = {"name": unit.name, "summary": summary.to_dict()}
+    n_post = unit.post_trials
     records: list[dict[str, Any]] = []
     if n_post:
         records = frozen_replay(cfg, cal, np.load(out / "weights.npy"), n_post,
                                 cfg.run.seed + 1_000_003, first_trial=cfg.run.trials)
         write_text_atomic(out / "post.jsonl", "".join(json.dumps(r) + "\n" for r in records))
-    frozen = spec.get("frozen")
+    frozen = unit.frozen
     if frozen:
-        for t in frozen_lengths(spec):
+        for t in frozen_lengths(unit):
             w = np.load(out / ("weights.npy" if t == cfg.run.trials else _snapshot(t)))
-            test = frozen_replay(cfg, cal, w, int(frozen["trials"]),
+            test = frozen_replay(cfg, cal, w, unit.frozen_trials,
                                  cfg.run.seed + FROZEN_SEED_OFFSET)
             write_text_atomic(out / frozen_name(t), "".join(json.dumps(r) + "\n" for r in test))
             records += test
         result["frozen"] = frozen
-    result["config"] = spec["config"]
+    result["config"] = unit.config
     result["post_trials"] = n_post
     if snaps:
         result["snapshots"] = snaps
@@ -200,33 +270,38 @@ def run_unit(spec: dict[str, Any]) -> dict[str, Any]:
     result["timing"] = {"start": t_start, "end": time.time(), "pid": os.getpid(),
                         "busy_s": round(time.perf_counter() - t0, 4),
                         "host": socket.gethostname(), "calibration_s": round(t_cal, 4),
-                        "compile_s": round(t_ready, 4), "world": cfg.world.kind, "dir": spec["dir"],
+                        "compile_s": round(t_ready, 4), "world": cfg.world.kind, "dir": unit.dir,
                         "physics_steps": int(summary.physics_steps) + post_steps}
     return result
 
 
-def load_unit(spec: dict[str, Any]) -> dict[str, Any]:
-    return json.loads((Path(spec["dir"]) / "unit.json").read_text())
+def run_shipped_unit(spec: dict[str, Any]) -> dict[str, Any]:
+    """`run_unit` on a unit shipped as `Unit.to_dict()`: the backends' default."""
+    return run_unit(Unit.from_dict(spec))
+
+
+def load_unit(unit: Unit) -> dict[str, Any]:
+    return json.loads((Path(unit.dir) / "unit.json").read_text())
 
 
 # Files a unit writes that decide its result; MCAP logs and the like are left alone.
 _RUN_FILES = ("unit.json", "post.jsonl", *RUN_FILES)
 
 
-def clear_stale(spec: dict[str, Any], resume: bool) -> None:
+def clear_stale(unit: Unit, resume: bool) -> None:
     """Make a unit start from scratch unless its directory holds a prefix of this very run.
 
     `learn(..., resume=True)` inside `run_unit` continues whatever `trials.jsonl` it finds, so
     a run without `--resume`, or a directory left by another configuration, must not leave
     old trials behind: they would silently become part of this run.
     """
-    d = Path(spec["dir"])
+    d = Path(unit.dir)
     if resume:
         try:
             saved = tomllib.loads((d / "config.toml").read_text())
         except (OSError, ValueError):
             saved = None
-        if _same_but_trials(saved, spec["config"]):
+        if _same_but_trials(saved, unit.config):
             return  # the same run, maybe extended: `learn` checks and continues it
     for name in _RUN_FILES:
         remove(d / name)
@@ -243,24 +318,24 @@ def _same_but_trials(saved: Any, config: dict[str, Any]) -> bool:
     return a == b
 
 
-def check_unit_files(spec: dict[str, Any]) -> None:
+def check_unit_files(unit: Unit) -> None:
     """Refuse (with a clear error) a unit directory whose run files cannot be used."""
     from elegant_mj.sim.run_files import ALL_FILES, check_run_files
 
-    check_run_files(Path(spec["dir"]), (*_RUN_FILES, *ALL_FILES, "log.mcap.prev"))
+    check_run_files(Path(unit.dir), (*_RUN_FILES, *ALL_FILES, "log.mcap.prev"))
 
 
-def check_finished_files(spec: dict[str, Any]) -> None:
+def check_finished_files(unit: Unit) -> None:
     """A finished unit's files that the analyses read must read back: a damaged one (a disk
     fault, a hand edit) is named in one line before anything runs, not as an internal error
     in the analysis after every other unit has run. (unit.json itself: a damaged one makes
     the unit unfinished, so it runs again.)"""
     import numpy as np
 
-    d = Path(spec["dir"])
-    lines = ["trials.jsonl", *(["post.jsonl"] if spec.get("post_trials") else []),
-             *(frozen_name(t) for t in (frozen_lengths(spec) if spec.get("frozen") else ()))]
-    arrays = ["weights.npy", *(_snapshot(int(t)) for t in spec.get("snapshots", []))]
+    d = Path(unit.dir)
+    lines = ["trials.jsonl", *(["post.jsonl"] if unit.post_trials else []),
+             *(frozen_name(t) for t in (frozen_lengths(unit) if unit.frozen_trials else ()))]
+    arrays = ["weights.npy", *(_snapshot(t) for t in unit.snapshots)]
     for name in (*lines, *arrays):
         p = d / name
         if not p.exists():  # not written by this kind of unit; if it should be, reading it

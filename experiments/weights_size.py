@@ -22,7 +22,7 @@ from elegant_mj.config import Config, save_toml
 from elegant_mj.experiments.backend import Backend
 from elegant_mj.experiments.batch import run_units
 from elegant_mj.experiments.figures import pyplot
-from elegant_mj.experiments.units import frozen_name, unit_spec
+from elegant_mj.experiments.units import Unit, frozen_name, unit_spec
 from elegant_mj.experiments.zones import BROAD_RUN, CENTRES, HALF_WINDOW, ZERO_W, zero_zones
 from elegant_mj.files import save_figure, write_text_atomic
 from elegant_mj.sim.calibration import calibrate
@@ -55,19 +55,16 @@ def plan(cfg: Config, out: Path, seeds: int,
     for sc in scales:
         row = []
         for s in range(seeds):
-            spec = unit_spec(cfg, out, f"s{sc:.1f}-seed-{s:03d}", changes={
-                "trial.scale": float(sc), "run.seed": cfg.run.seed + s})
-            if snaps:
-                spec["snapshots"] = snaps
-            if frozen_trials and any(abs(sc - f) < 1e-9 for f in FROZEN_SCALES):
-                spec["frozen"] = {"trials": int(frozen_trials)}
-            row.append(spec)
+            tested = frozen_trials and any(abs(sc - f) < 1e-9 for f in FROZEN_SCALES)
+            row.append(unit_spec(cfg, out, f"s{sc:.1f}-seed-{s:03d}", changes={
+                "trial.scale": float(sc), "run.seed": cfg.run.seed + s}, snapshots=tuple(snaps),
+                frozen_trials=int(frozen_trials) if tested else 0))
         rows.append(row)
     return {"scales": [float(s) for s in scales], "runs": rows, "snapshots": snaps,
             "frozen_trials": int(frozen_trials)}
 
 
-def all_specs(p: dict[str, Any]) -> list[dict[str, Any]]:
+def all_specs(p: dict[str, Any]) -> list[Unit]:
     return [s for row in p["runs"] for s in row]
 
 
@@ -124,10 +121,9 @@ def analyse(cfg: Config, out: Path, p: dict[str, Any], figures: bool = True) -> 
         per_scale = []
         for sc, row in zip(p["scales"], p["runs"], strict=True):
             name = "weights.npy" if t == cfg.run.trials else snapshot_name(t)
-            ws = [np.load(Path(spec["dir"]) / name) for spec in row]
-            errs = [_errors(Path(spec["dir"]) / "trials.jsonl")[:t] for spec in row]
-            frozen = [_errors(Path(spec["dir"]) / frozen_name(t)) for spec in row
-                      if spec.get("frozen")]
+            ws = [np.load(Path(u.dir) / name) for u in row]
+            errs = [_errors(Path(u.dir) / "trials.jsonl")[:t] for u in row]
+            frozen = [_errors(Path(u.dir) / frozen_name(t)) for u in row if u.frozen_trials]
             per_scale.append(scale_summary(sc, ws, errs, frozen=frozen or None))
             if t == cfg.run.trials:
                 weights.append(np.array(ws))

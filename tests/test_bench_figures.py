@@ -52,14 +52,14 @@ def test_one_batch_runs_the_long_physical_runs_first_and_kinematic_ones_last():
     """A physical reproduction's batch holds every world's runs; a kinematic run of ten times
     the trials still costs less than a physical one, so it fills the batch's last gaps."""
     from elegant_mj.experiments.reproduce import by_cost
+    from elegant_mj.experiments.units import Unit
 
-    def spec(name: str, world: str, trials: int) -> dict:
-        return {"name": name, "post_trials": 0,
-                "config": {"run": {"trials": trials}, "world": {"kind": world}}}
+    def spec(name: str, world: str, trials: int) -> Unit:
+        return Unit({"run": {"trials": trials}, "world": {"kind": world}}, name, name)
 
     specs = [spec("k600", "kinematic", 600), spec("p40", "physical", 40),
              spec("p60", "physical", 60), spec("k60", "kinematic", 60)]
-    assert [s["name"] for s in by_cost(specs)] == ["p60", "p40", "k600", "k60"]
+    assert [s.name for s in by_cost(specs)] == ["p60", "p40", "k600", "k60"]
 
 
 def test_a_wall_clock_step_during_the_batch_changes_no_figure():

@@ -4,6 +4,7 @@ deterministic and disjoint from training, one test per training length."""
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 
 import numpy as np
 
@@ -41,9 +42,8 @@ def test_a_unit_takes_the_frozen_test_after_every_training_length(tmp_path):
     cfg = Config()
     cfg.trial.scale = 1.4
     cfg.run.trials = 6
-    spec = unit_spec(cfg, tmp_path, "u", changes={"run.seed": 2})
-    spec["snapshots"] = [3]
-    spec["frozen"] = {"trials": 2}
+    spec = unit_spec(cfg, tmp_path, "u", changes={"run.seed": 2}, snapshots=(3,),
+                     frozen_trials=2)
     assert frozen_lengths(spec) == [3, 6]
     result = run_unit(spec)
     assert result["frozen"] == {"trials": 2}
@@ -58,4 +58,4 @@ def test_a_unit_takes_the_frozen_test_after_every_training_length(tmp_path):
     assert is_finished(spec)
     (d / frozen_name(3)).unlink()  # a test's file lost: the unit is not finished
     assert not is_finished(spec)
-    assert not is_finished({**spec, "frozen": {"trials": 3}})  # other test settings
+    assert not is_finished(replace(spec, frozen_trials=3))  # other test settings

@@ -22,7 +22,7 @@ from elegant_mj.experiments.backend import Backend
 from elegant_mj.experiments.batch import run_units
 from elegant_mj.experiments.footstep_variance import bin_sds
 from elegant_mj.experiments.reproduce import SIZES_ENV, resolve_sizes
-from elegant_mj.experiments.units import is_finished
+from elegant_mj.experiments.units import Unit, is_finished
 
 TINY = {"quick_learning": {"seeds": 2, "trials": 5},
         "footstep_variance": {"seeds": 2, "trials": 5, "post_trials": 4, "heights": [0.6, 1.2],
@@ -187,7 +187,7 @@ def test_interrupted_run_resumes_to_identical_results(process_run, tmp_path):
 
 # ---- crashes ------------------------------------------------------------------------------
 
-def _fake_specs(root: Path, n: int) -> list[dict[str, Any]]:
+def _fake_specs(root: Path, n: int) -> list[Unit]:
     """Real units (the batch calibrates them), run by the stand-ins below instead of learning."""
     from elegant_mj.config import Config
     from elegant_mj.experiments.units import unit_spec
@@ -195,23 +195,24 @@ def _fake_specs(root: Path, n: int) -> list[dict[str, Any]]:
     return [unit_spec(Config(), root, f"u{i}", changes={"run.seed": i}) for i in range(n)]
 
 
-def _finish(spec: dict[str, Any]) -> dict[str, Any]:
-    d = Path(spec["dir"])
+def _finish(spec: Unit) -> dict[str, Any]:
+    d = Path(spec.dir)
     d.mkdir(parents=True, exist_ok=True)
     with open(d / "attempts", "a") as fh:
         fh.write("x")
-    result = {"name": spec["name"], "config": spec["config"], "post_trials": 0}
+    result = {"name": spec.name, "config": spec.config, "post_trials": 0}
     (d / "unit.json").write_text(json.dumps(result))
     return result
 
 
-def _die_on_u0(spec: dict[str, Any]) -> dict[str, Any]:
-    if spec["name"] == "u0":
+def _die_on_u0(spec: Unit) -> dict[str, Any]:
+    if spec.name == "u0":
         os._exit(1)  # a worker process dies: no exception, no cleanup
     return _finish(spec)
 
 
 def _die_or_raise_once(spec: dict[str, Any]) -> dict[str, Any]:
+    """On the Dask worker, which is handed a unit's wire form (`Unit.to_dict()`)."""
     d = Path(spec["dir"])
     d.mkdir(parents=True, exist_ok=True)
     marker = d / "tried"
@@ -220,21 +221,21 @@ def _die_or_raise_once(spec: dict[str, Any]) -> dict[str, Any]:
         if spec["name"] == "u0":
             os._exit(1)
         raise RuntimeError("transient failure")
-    return _finish(spec)
+    return _finish(Unit.from_dict(spec))
 
 
 def test_process_worker_death_is_a_clear_error_then_resume_continues(tmp_path):
     specs = _fake_specs(tmp_path, 4)
     with pytest.raises(SimulationError, match=r"worker process died.*--resume"):
         run_units(specs, Backend(workers=2, progress=False), fn=_die_on_u0)
-    done_before = [s["name"] for s in specs if is_finished(s)]
+    done_before = [s.name for s in specs if is_finished(s)]
     assert "u0" not in done_before
     results = run_units(specs, Backend(workers=2, resume=True, progress=False), fn=_finish)
     assert [r["name"] for r in results] == ["u0", "u1", "u2", "u3"]
     assert all(is_finished(s) for s in specs)
     for s in specs:  # units finished before the crash were not run again
-        if s["name"] in done_before:
-            assert (Path(s["dir"]) / "attempts").read_text() == "x"
+        if s.name in done_before:
+            assert (Path(s.dir) / "attempts").read_text() == "x"
 
 
 def test_dask_retries_dead_workers_and_failed_tasks(tmp_path):
@@ -247,7 +248,8 @@ def test_dask_retries_dead_workers_and_failed_tasks(tmp_path):
     cloudpickle.register_pickle_by_value(__import__(__name__))
     try:
         specs = _fake_specs(tmp_path, 3)
-        run_on_dask(specs, workers=2, progress=False, fn=_die_or_raise_once)
+        run_on_dask([s.to_dict() for s in specs], workers=2, progress=False,
+                    fn=_die_or_raise_once)
     finally:
         cloudpickle.unregister_pickle_by_value(__import__(__name__))
     assert all(is_finished(s) for s in specs)
@@ -260,12 +262,12 @@ def test_dask_missing_is_a_config_error(monkeypatch, tmp_path):
 
     monkeypatch.setitem(sys.modules, "distributed", None)  # import distributed -> ImportError
     with pytest.raises(ConfigError, match=r"elegant-mj\[dask\]"):
-        run_on_dask(_fake_specs(tmp_path, 1), progress=False, fn=_finish)
+        run_on_dask([s.to_dict() for s in _fake_specs(tmp_path, 1)], progress=False)
 
 
 def test_run_without_resume_drops_stale_trials(tmp_path):
     specs = _fake_specs(tmp_path, 1)
-    d = Path(specs[0]["dir"])
+    d = Path(specs[0].dir)
     d.mkdir()
     (d / "trials.jsonl").write_text('{"trial": 1}\n')  # from some earlier, other run
     (d / "checkpoint.npz").write_bytes(b"stale")  # its checkpoint would stop a resume
@@ -337,8 +339,7 @@ def test_snapshots_equal_shorter_runs(tmp_path):
 
     cfg = Config()
     cfg.run.trials = 5
-    spec = unit_spec(cfg, tmp_path, "long", changes={"trial.scale": 1.4})
-    spec["snapshots"] = [3]
+    spec = unit_spec(cfg, tmp_path, "long", changes={"trial.scale": 1.4}, snapshots=(3,))
     run_unit(spec)
     short = copy.deepcopy(cfg)
     short.run.trials = 3

@@ -11,8 +11,9 @@ from __future__ import annotations
 import copy
 import json
 import warnings
+from dataclasses import replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -21,6 +22,9 @@ from elegant_mj.config.declare import COUNT, Range
 from elegant_mj.errors import ConfigError
 from elegant_mj.experiments.backend import Backend
 from elegant_mj.files import write_text_atomic
+
+if TYPE_CHECKING:
+    from elegant_mj.experiments.units import Unit
 
 SEEDS = Range(2, COUNT.hi)
 """Seeds of a study: its CIs are over seeds, so at least 2."""
@@ -32,17 +36,14 @@ TEST_SEED_OFFSET = 7_000_003
 
 
 def study_spec(cfg: Config, out: Path, name: str, changes: dict[str, Any],
-               post_trials: int = 0, post_changes: dict[str, Any] | None = None
-               ) -> dict[str, Any]:
+               post_trials: int = 0, post_changes: dict[str, Any] | None = None) -> Unit:
     """A unit: `cfg` with `changes` trained for run.trials, then `post_trials` with learning
     off and `post_changes` applied (the frozen test). `unit.json` records the test settings;
     `run` refuses to reuse a unit finished under other ones."""
     from elegant_mj.experiments.units import unit_spec
 
-    spec = unit_spec(cfg, out, name, post_trials=post_trials, changes=changes)
-    if post_trials:
-        spec["post_changes"] = dict(post_changes or {})
-    return spec
+    return unit_spec(cfg, out, name, post_trials=post_trials, changes=changes,
+                     post_changes=dict(post_changes or {}) if post_trials else None)
 
 
 def config_with(cfg: Config, changes: dict[str, Any]) -> Config:
@@ -52,24 +53,24 @@ def config_with(cfg: Config, changes: dict[str, Any]) -> Config:
     return c
 
 
-def run_study_unit(spec: dict[str, Any]) -> dict[str, Any]:
-    """`run_unit`, whose frozen phase (if any) runs on `spec["post_changes"]`: the weights
+def run_study_unit(unit: Unit) -> dict[str, Any]:
+    """`run_unit`, whose frozen phase (if any) runs on `unit.post_changes`: the weights
     after training, learning off, starts (and courses, and noise) from seed + TEST_SEED_OFFSET.
     Writes `post.jsonl` and `unit.json` (which records the post changes)."""
     from elegant_mj.experiments.units import config_of, frozen_replay, run_unit
     from elegant_mj.sim.calibration import calibrate
 
-    if "post_changes" not in spec:
-        return run_unit(spec)
-    post = spec["post_changes"]
-    out = Path(spec["dir"])
-    result = run_unit(dict(spec, post_trials=0))
-    cfg = config_with(config_of(spec), post)
+    if unit.post_changes is None:
+        return run_unit(unit)
+    post = unit.post_changes
+    out = Path(unit.dir)
+    result = run_unit(replace(unit, post_trials=0, post_changes=None))
+    cfg = config_with(config_of(unit), post)
     # The study's own test starts (seed + TEST_SEED_OFFSET, from trial 0): its results.
     records = frozen_replay(cfg, calibrate(cfg), np.load(out / "weights.npy"),
-                            int(spec["post_trials"]), cfg.run.seed + TEST_SEED_OFFSET)
+                            unit.post_trials, cfg.run.seed + TEST_SEED_OFFSET)
     write_text_atomic(out / "post.jsonl", "\n".join(json.dumps(r) for r in records) + "\n")
-    result.update(post_trials=spec["post_trials"], post_changes=post)
+    result.update(post_trials=unit.post_trials, post_changes=post)
     timing = result.pop("timing", None)  # differs from run to run: not in unit.json
     write_text_atomic(out / "unit.json", json.dumps(result, indent=2))
     if timing is not None:
@@ -77,17 +78,17 @@ def run_study_unit(spec: dict[str, Any]) -> dict[str, Any]:
     return result
 
 
-def run(specs: list[dict[str, Any]], backend: Backend, desc: str) -> None:
+def run(specs: list[Unit], backend: Backend, desc: str) -> None:
     from elegant_mj.experiments.batch import run_units
 
     # Longest runs first, so that the pool does not end waiting on one straggler.
-    by_cost = sorted(specs, key=lambda u: u["config"]["run"]["trials"] + u["post_trials"],
+    by_cost = sorted(specs, key=lambda u: u.config["run"]["trials"] + u.post_trials,
                      reverse=True)
     run_units(by_cost, backend, desc=desc, fn=run_study_unit)
     for s in specs:  # a unit finished under other test settings is not this one
-        done = json.loads((Path(s["dir"]) / "unit.json").read_text())
-        if done.get("post_changes") != s.get("post_changes"):
-            raise ConfigError(f"{s['dir']} holds a run with other test settings; run the "
+        done = json.loads((Path(s.dir) / "unit.json").read_text())
+        if done.get("post_changes") != s.post_changes:
+            raise ConfigError(f"{s.dir} holds a run with other test settings; run the "
                               f"study without --resume or into another --out")
 
 

@@ -28,6 +28,7 @@ from elegant_mj.config import Config
 from elegant_mj.config.declare import COUNT, param
 from elegant_mj.experiments import report as R
 from elegant_mj.experiments.studies import common as U
+from elegant_mj.experiments.units import Unit
 from elegant_mj.files import save_figure
 
 GROUPS = {"course": "trained on courses", "single": "trained on one obstacle (transfer)",
@@ -52,7 +53,7 @@ def _name(group: str, seed: int) -> str:
     return f"{group}-seed-{seed:03d}"
 
 
-def plan(cfg: Config, out: Path, sz: dict[str, Any]) -> list[dict[str, Any]]:
+def plan(cfg: Config, out: Path, sz: dict[str, Any]) -> list[Unit]:
     on = {"course.enabled": True}
     specs = []
     for s in range(sz["seeds"]):

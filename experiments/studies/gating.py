@@ -24,6 +24,7 @@ from elegant_mj.config import Config
 from elegant_mj.config.declare import COUNT, SCALE, param
 from elegant_mj.experiments import report as R
 from elegant_mj.experiments.studies import common as U
+from elegant_mj.experiments.units import Unit
 from elegant_mj.files import save_figure
 
 CONDITIONS: dict[str, dict[str, Any]] = {
@@ -61,7 +62,7 @@ def _name(cond: str, scale: float, seed: int) -> str:
     return f"{cond}-scale{scale:.1f}-seed-{seed:03d}"
 
 
-def plan(cfg: Config, out: Path, sz: dict[str, Any]) -> list[dict[str, Any]]:
+def plan(cfg: Config, out: Path, sz: dict[str, Any]) -> list[Unit]:
     specs = []
     for scale in sz["scales"]:
         for cond, changes in CONDITIONS.items():

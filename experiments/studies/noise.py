@@ -26,6 +26,7 @@ from elegant_mj.config.declare import COUNT, SCALE, param
 from elegant_mj.experiments import footstep_variance as E2
 from elegant_mj.experiments import report as R
 from elegant_mj.experiments.studies import common as U
+from elegant_mj.experiments.units import Unit
 from elegant_mj.files import save_figure
 
 CONDITIONS: dict[str, dict[str, Any]] = {
@@ -59,7 +60,7 @@ def _name(cond: str, seed: int) -> str:
     return f"{cond}-seed-{seed:03d}"
 
 
-def plan(cfg: Config, out: Path, sz: dict[str, Any]) -> list[dict[str, Any]]:
+def plan(cfg: Config, out: Path, sz: dict[str, Any]) -> list[Unit]:
     specs = []
     for cond, changes in CONDITIONS.items():
         for s in range(sz["seeds"]):
