@@ -37,12 +37,23 @@ def _world_arg(p: argparse.ArgumentParser) -> None:
                         "whose foot passes through the obstacle (world.kind)")
 
 
-def _backend_args(p: argparse.ArgumentParser) -> None:
+def _batch_args(p: argparse.ArgumentParser, resume: str) -> None:
+    """The flags of a batch of runs, which `cli.commands._backend` makes one
+    `experiments.backend.Backend` of; `resume` is the command's own --resume help."""
+    p.add_argument("--workers", type=_int, help="worker processes (default: all cores)")
     p.add_argument("--backend", choices=["process", "dask"], default="process",
                    help="process: a local process pool; dask: a Dask cluster "
                         "(needs the dask extra; default: %(default)s)")
     p.add_argument("--address", metavar="tcp://HOST:PORT",
                    help="Dask scheduler to use with --backend dask (default: a local cluster)")
+    p.add_argument("--resume", action="store_true", help=resume)
+
+
+def _size_args(p: argparse.ArgumentParser, quick: str, full: str) -> None:
+    """--quick (the default) or --full: a command's preset sizes."""
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--quick", action="store_true", help=quick)
+    g.add_argument("--full", action="store_true", help=full)
 
 
 def _float(text: str) -> float:
@@ -86,25 +97,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--trials", type=_int, help="trials per learning run (run.trials)")
     p.add_argument("--out", required=True, metavar="DIR",
                    help="experiment directory: one subdirectory per run, summary.json")
-    p.add_argument("--workers", type=_int, help="worker processes (default: all cores)")
-    _backend_args(p)
-    p.add_argument("--resume", action="store_true",
-                   help="keep the finished runs in DIR and do only the missing ones")
+    _batch_args(p, "keep the finished runs in DIR and do only the missing ones")
     p.add_argument("--mcap", action="store_true", help="write an MCAP log per run")
     _world_arg(p)
     _config_args(p)
 
     p = sub.add_parser("reproduce", help="run the paper's experiments and write REPORT.md")
-    g = p.add_mutually_exclusive_group()
-    g.add_argument("--quick", action="store_true", help="small sizes (default)")
-    g.add_argument("--full", action="store_true", help="the paper's sizes")
+    _size_args(p, "small sizes (default)", "the paper's sizes")
     p.add_argument("--out", default="runs/reproduce", metavar="DIR",
                    help="output directory: the experiments, figures and REPORT.md "
                         "(default: %(default)s)")
-    p.add_argument("--workers", type=_int, help="worker processes (default: all cores)")
-    _backend_args(p)
-    p.add_argument("--resume", action="store_true",
-                   help="keep the finished runs in DIR and do only the missing ones")
+    _batch_args(p, "keep the finished runs in DIR and do only the missing ones")
     p.add_argument("--extended", action="store_true",
                    help="also run the three studies beyond the paper (gating, course, noise)")
     _world_arg(p)
@@ -112,10 +115,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("sweep", help="which model parameters decide the claims: every claim "
                        "graded at each value of each parameter, one at a time")
-    g = p.add_mutually_exclusive_group()
-    g.add_argument("--quick", action="store_true", help="small sizes per point (default)")
-    g.add_argument("--full", action="store_true",
-                   help="sizes that decide every claim at every point (SWEEP_FULL)")
+    _size_args(p, "small sizes per point (default)",
+               "sizes that decide every claim at every point (SWEEP_FULL)")
     p.add_argument("--world", choices=["physical", "kinematic", "both"],
                    help="the world(s) to sweep in (default: the configuration's world.kind)")
     p.add_argument("--search", action="store_true",
@@ -124,24 +125,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="runs/sweep", metavar="DIR",
                    help="output directory: a reproduction per point, results.json, figures "
                         "and REPORT.md (default: %(default)s)")
-    p.add_argument("--workers", type=_int, help="worker processes (default: all cores)")
-    _backend_args(p)
-    p.add_argument("--resume", action="store_true",
-                   help="keep the finished runs and graded points in DIR; the grid, worlds, "
-                        "sizes and configuration must be the ones it was started with")
+    _batch_args(p, "keep the finished runs and graded points in DIR; the grid, worlds, "
+                   "sizes and configuration must be the ones it was started with")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     _config_args(p)
 
     p = sub.add_parser("study", help="a study beyond the paper: gating, course or noise")
     p.add_argument("name", choices=["gating", "course", "noise"], help="which study")
-    g = p.add_mutually_exclusive_group()
-    g.add_argument("--quick", action="store_true", help="small sizes, about a minute (default)")
-    g.add_argument("--full", action="store_true", help="10 seeds, the study's full sizes")
+    _size_args(p, "small sizes, about a minute (default)", "10 seeds, the study's full sizes")
     p.add_argument("--out", required=True, metavar="DIR",
                    help="study directory: its runs, tables and report")
-    p.add_argument("--workers", type=_int, help="worker processes (default: all cores)")
-    _backend_args(p)
-    p.add_argument("--resume", action="store_true", help="skip the runs already finished")
+    _batch_args(p, "skip the runs already finished")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     _world_arg(p)
     _config_args(p)
