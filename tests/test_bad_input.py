@@ -817,7 +817,15 @@ def test_an_interrupt_reported_as_an_import_error_is_the_interrupt(sig, code, ca
         finally:
             raise OSError(5, "Input/output error")
 
-    for fn in (command, cleanup_fails):
+    def chain_lost(_arg: object) -> int:  # numba's C init: its own ImportError, no chain
+        try:
+            os.kill(os.getpid(), sig)  # the command's handler raises Interrupted here
+            time.sleep(1)
+        except Interrupted:
+            pass
+        raise ImportError("numba._devicearray failed to import")
+
+    for fn in (command, cleanup_fails, chain_lost):
         assert run_guarded(fn, None) == code
         one_error_line(capsys.readouterr().err, f"interrupted by {signal.Signals(sig).name}")
 

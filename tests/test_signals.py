@@ -1,6 +1,6 @@
 """SIGINT and SIGTERM at any moment of a command's life (issue 23 item 10): a sweep of delays
-from 0 to 2 s after the console command starts, each signal once per delay, each delay a new
-process (`learn`, which imports everything, calibrates, compiles or loads the loop, claims
+from 0 to 2 s after the console command starts (its exec), each signal once per delay, each
+delay a new process (`learn`, which imports everything, calibrates, compiles or loads the loop, claims
 its directory and runs trials).
 
 Where the signal lands is read from /proc just before it is sent:
@@ -52,6 +52,13 @@ def _state(pid: int) -> tuple[bool, bool]:
     return bool(caught & _SIGTERM_BIT), "/_json." in maps
 
 
+def _cmdline(pid: int) -> bytes:
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_bytes()
+    except OSError:
+        return b""
+
+
 def _one(sig: signal.Signals, delay: float, tmp: Path, after_cli: bool = False) -> bool:
     """Send `sig` `delay` s after the start (or after the command line's import began);
     check the outcome; return whether the entry module had run."""
@@ -59,6 +66,12 @@ def _one(sig: signal.Signals, delay: float, tmp: Path, after_cli: bool = False) 
     p = subprocess.Popen([*_command(), "learn", "--out", str(out), "--trials", "100000",
                           "--set", "trial.timeout_cycles=2", "--quiet"], cwd=tmp,
                          stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    # The command exists from its exec on: a signal sent between fork and exec reaches the
+    # forked copy of this test process, whose handler only sets a flag that exec discards,
+    # so the command would never hear of it (seen once: `learn` ran on with its handlers).
+    deadline = time.monotonic() + 60
+    while b"learn" not in _cmdline(p.pid):
+        assert p.poll() is None and time.monotonic() < deadline, p.communicate()
     if after_cli:
         deadline = time.monotonic() + 300
         while not _state(p.pid)[1]:

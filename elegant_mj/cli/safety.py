@@ -165,6 +165,11 @@ def run_guarded(fn: Callable[[Any], int], arg: Any, *, then_ignore: bool = False
             except Exception as exc:
                 signum = _signal_behind(exc)
                 if signum is None:
+                    # A C extension's init can replace the interrupt with an error of its
+                    # own and no chain (numba's "numba._devicearray failed to import"):
+                    # once a signal has arrived, whatever the command raises is that signal.
+                    signum = sig.first
+                if signum is None:
                     raise
                 raise Interrupted(signum) from exc
         except Interrupted as exc:
