@@ -1,7 +1,7 @@
 """SIGINT and SIGTERM at any moment of a command's life (issue 23 item 10): a sweep of delays
 from 0 to 2 s after the console command starts (its exec), each signal once per delay, each
-delay a new process (`learn`, which imports everything, calibrates, compiles or loads the loop, claims
-its directory and runs trials).
+delay a new process (`learn`, which imports everything, calibrates, compiles or loads the
+loop, claims its directory and runs trials).
 
 Where the signal lands is read from /proc just before it is sent:
 - the process has a handler for SIGTERM (the entry module's or the command's: Python itself
