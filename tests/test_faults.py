@@ -10,6 +10,7 @@ import resource
 import shutil
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -381,11 +382,24 @@ def test_sigint_before_python_has_started_kills_quietly(tmp_path):
         pytest.skip("needs the installed console script")
     p = subprocess.Popen([exe, "learn", "--out", str(tmp_path / "r"), *TINY],
                          stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    # Not before its exec: a signal between fork and exec reaches the forked copy of this
+    # test process, whose handler only sets a flag that exec discards (the command then ran
+    # to its end, exit 0, in a full suite).
+    deadline = time.monotonic() + 60
+    while b"learn" not in _cmdline(p.pid) and p.poll() is None and time.monotonic() < deadline:
+        pass
     p.send_signal(signal.SIGINT)
     err = p.communicate(timeout=120)[1]
     assert p.returncode in (-signal.SIGINT, 130), err
     assert "elegant-mj" not in err or len(_lines(err)) == 1, err
     assert not (tmp_path / "r").exists() or not any((tmp_path / "r").iterdir())
+
+
+def _cmdline(pid: int) -> bytes:
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_bytes()
+    except OSError:
+        return b""
 
 
 def _children(pid: int) -> list[int]:
