@@ -24,6 +24,7 @@ from typing import Any
 from elegant_mj.config import Config
 from elegant_mj.experiments import report as R
 from elegant_mj.experiments.backend import Backend
+from elegant_mj.experiments.report_columns import paper
 from elegant_mj.experiments.sweep_report import decisive
 
 N_AXES = 2
@@ -101,12 +102,10 @@ def run_search(cfg: Config, out: Path, results: dict[str, Any], sz: dict[str, An
                      "search_tally": R.tally([c["verdict"] for c in best["claims"]])},
             "final": {"dir": str(fdir.relative_to(out)), "preset": final["preset"],
                       "seeds_from": final_cfg.run.seed,
-                      # the paper's claims only, as every tally: the set-up checks are apart
-                      "tally": R.tally([c["verdict"] for c in final["claims"]
-                                        if not c.get("setup", False)]),
+                      "tally": R.tally([c["verdict"] for c in paper(final["claims"])]),
                       "claims": [{"section": c["section"], "claim": c["claim"],
                                   "verdict": c["verdict"], "measured": c["measured"]}
-                                 for c in final["claims"] if not c.get("setup", False)]},
+                                 for c in paper(final["claims"])]},
             "conflicts": conflicts(rows)})
     return found
 
