@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import signal
 import tempfile
 
 import pytest
@@ -31,3 +32,16 @@ def params(cfg, calibration):
     from elegant_mj.sim.calibration import params_for
 
     return params_for(cfg, calibration)
+
+
+@pytest.fixture(autouse=True)
+def _signal_dispositions_unchanged():
+    """A test that leaves SIGINT/SIGTERM ignored in this process makes every command a later
+    test starts inherit the ignored signal (dispositions survive exec): the early-signal
+    tests then waited ten minutes for a SIGINT that had been dropped."""
+    before = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    yield
+    after = {s: signal.getsignal(s) for s in before}
+    for s, h in before.items():
+        signal.signal(s, h)
+    assert after == before, f"the test changed this process's signal handlers: {after}"

@@ -191,3 +191,23 @@ def test_the_grace_timer_is_cancelled_when_the_command_returns():
     sig.timer.join(1.0)
     assert not sig.timer.is_alive()
     assert run_guarded(lambda _arg: 0, None) == 0
+
+
+def test_an_interrupted_api_call_gives_the_callers_handlers_back():
+    # `main()` from Python after an interrupt left SIGINT/SIGTERM ignored in the caller, and
+    # every process it started later inherited them ignored: in the full suite, a SIGINT sent
+    # before a later command's Python had installed its handler was dropped (CI: ten minutes
+    # waiting for `learn` to end).
+    from elegant_mj.cli.safety import run_guarded
+
+    def interrupted(_arg: object) -> int:
+        os.kill(os.getpid(), signal.SIGINT)
+        time.sleep(5)
+        return 0
+
+    before = {s: signal.getsignal(s) for s in EXIT}
+    assert run_guarded(interrupted, None) == 130
+    assert {s: signal.getsignal(s) for s in EXIT} == before
+    child = subprocess.run([sys.executable, "-c", "import signal; print(signal.getsignal("
+                            "signal.SIGINT) is signal.SIG_IGN)"], capture_output=True, text=True)
+    assert child.stdout.strip() == "False"

@@ -111,12 +111,15 @@ class _Signals:
                 pass
 
     def restore(self, ignore: bool) -> None:
+        """`ignore`: the console command, on its way out with its code; a late signal must
+        not kill it by the default action instead. Otherwise (`main()` called from Python)
+        the caller's handlers come back, interrupted or not: ignoring SIGINT there outlived
+        the command, and every process the caller started afterwards inherited the ignored
+        signal (a SIGINT before its Python installed a handler was lost)."""
         if self.timer is not None:  # the command unwound: `main()` may be called again
             self.timer.cancel()
         for s, h in self.saved.items():
-            # After a signal the process is on its way out with that signal's code: a late
-            # second one must not kill it by the default action instead.
-            signal.signal(s, signal.SIG_IGN if ignore or self.first is not None else h)
+            signal.signal(s, signal.SIG_IGN if ignore else h)
 
 
 def os_error_text(exc: OSError) -> str:
