@@ -18,16 +18,32 @@ STUDY_ENV = "ELEGANT_MJ_STUDY_SIZES"
 
 @pytest.fixture
 def nothing_runs(monkeypatch):
-    """Any simulation, calibration or compilation fails the test."""
+    """Any simulation, calibration or compilation fails the test.
+
+    The commands' modules are imported first and every name bound to the real functions is
+    patched: a module first imported inside the test (`from ... import calibrate`) kept the
+    patch after monkeypatch's undo, and later tests in the same process failed on it."""
+    import importlib
+    import sys
+
     from elegant_mj.sim import calibration, world
     from elegant_mj.sim.trial import TrialRunner
+
+    for name in ("elegant_mj.cli.commands", "elegant_mj.learners.compare",
+                 "elegant_mj.env.loading", "elegant_mj.env.baselines", "elegant_mj.sim.runner"):
+        importlib.import_module(name)
 
     def ran(*a, **k):
         raise AssertionError("something ran before the sizes were checked")
 
     monkeypatch.setattr(TrialRunner, "run", ran)
-    monkeypatch.setattr(world, "prepare_loop", ran)
-    monkeypatch.setattr(calibration, "calibrate", ran)
+    real = {world.prepare_loop, calibration.calibrate}
+    for mod in list(sys.modules.values()):
+        if not getattr(mod, "__name__", "").startswith("elegant_mj"):
+            continue
+        for attr, value in list(vars(mod).items()):
+            if callable(value) and value in real:
+                monkeypatch.setattr(mod, attr, ran)
 
 
 def _one_line(capsys, needle: str) -> str:
