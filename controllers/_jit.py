@@ -80,9 +80,18 @@ def _numba_cache_dir(path: Path) -> Iterator[None]:
         _numba_config.CACHE_DIR = old
 
 
-def njit(func: Callable[..., Any]) -> Callable[..., Any]:
+def njit(func: Callable[..., Any] | None = None, *, inline: str = "never") -> Any:
+    """numba's njit, cached here and without the GIL; `@njit` or `@njit(inline="always")`.
+
+    `inline="always"` inlines the function into its compiled callers in numba's own IR, before
+    LLVM sees them: for the small per-step helpers of a trial loop, which LLVM otherwise leaves
+    as calls, each passing its arrays field by field (the kinematic loop ran ~20 % slower per
+    step when its bookkeeping moved into such helpers). The arithmetic is the same, operation
+    for operation, so the results are bit-identical."""
+    if func is None:
+        return functools.partial(njit, inline=inline)
     with _numba_cache_dir(cache_dir()):
-        dispatcher = _njit(cache=True, nogil=True)(func)
+        dispatcher = _njit(cache=True, nogil=True, inline=inline)(func)
     _recompile_when_unreadable(dispatcher)
     return dispatcher
 

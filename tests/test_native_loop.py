@@ -97,3 +97,34 @@ def test_the_cache_directory_changes_with_any_jitted_source(tmp_path):
     (a / "stepper.py").write_text("x = 1\n")
     assert hash_sources([a, b]) == before
     assert cache_dir().name.endswith(sources_hash())
+
+
+def test_per_step_helpers_are_inlined_into_the_kinematic_loop():
+    """The kinematic loop's per-step helpers (world_step, monitor and their note_footing,
+    note_end) are inlined (`njit(inline="always")`): left as calls, each passing its arrays
+    field by field, they cost ~20 % of a step (9a57996). A helper that is a call again shows
+    in the loop's LLVM IR as a call to its mangled name."""
+    import re
+
+    from numba import njit
+
+    from elegant_mj.config import Config
+    from elegant_mj.sim import kernel as K
+    from elegant_mj.sim import kinematic as KW
+    from elegant_mj.sim.calibration import calibrate, params_for
+    from elegant_mj.sim.world import make_runner
+
+    cfg = Config()
+    cfg.world.kind = "kinematic"
+    runner = make_runner(cfg, params_for(cfg, calibrate(cfg)))
+    runner._start(6.3)
+    loop = njit(KW.run_kinematic_trial.py_func)  # uncached, so that its IR can be read
+    loop(KW.KinematicLeg(runner._wp, runner.ws, runner.physics.obs), runner._ts,
+         runner.stepper.arrays, K.Buffers(runner._footfalls, runner._reflexes,
+                                          runner._cycles, runner._frames),
+         K.Limits(0, 10, 0))
+    ir = "\n".join(loop.inspect_llvm().values())
+    calls = re.findall(r"call [^\n]*@\"?_ZN\w*?(\d+)(world_step|monitor|note_footing|note_end)B",
+                       ir)
+    assert calls == []
+    assert re.search(r"call [^\n]*@\"?_ZN\w*controller_stepB", ir)  # the pattern finds calls

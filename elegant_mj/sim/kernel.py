@@ -152,7 +152,7 @@ def loop_end(max_steps: int) -> np.ndarray:
     return e
 
 
-@njit
+@njit(inline="always")
 def note_end(e: np.ndarray, k: int, extra_steps: int, ts: np.ndarray) -> None:
     """After step k: when the monitor's outcome (`ts`, `sensing.MONITOR`) first leaves
     "running", keep the counts and outcome of the end, and walk on `extra_steps` more."""

@@ -136,7 +136,7 @@ def world_reset(ws: np.ndarray, ts: np.ndarray, wp: np.ndarray, obs: np.ndarray,
     ts[S.MONITOR.dist] = (belt_x + near) / wp[WORLD_PARAM.stride_m]
 
 
-@njit
+@njit(inline="always")
 def world_step(ws: np.ndarray, wp: np.ndarray, lift: float, down: float) -> None:
     """One Euler step of the muscle (eq. 1) and the ground (dx/dt = speed F, F = foot up);
     `down` is the stance of the step before (`ts[MONITOR.down]`)."""
@@ -153,7 +153,7 @@ def world_step(ws: np.ndarray, wp: np.ndarray, lift: float, down: float) -> None
     ws[WORLD.h] = foot_height(new, wp[WORLD_PARAM.hip_m])
 
 
-@njit
+@njit(inline="always")
 def monitor(ws: np.ndarray, ts: np.ndarray, wp: np.ndarray, obs: np.ndarray,
             footfalls: np.ndarray, reflexes: np.ndarray) -> int:
     """Bookkeeping after one step into `ts` (`sensing.MONITOR`), as `sensing.monitor_step`
@@ -216,13 +216,14 @@ def run_kinematic_trial(leg: KinematicLeg, ts: np.ndarray, ctl: ControllerArrays
     counts and end step it returns, the outcome in `ts[MONITOR.outcome]`."""
     wp, ws, obs = leg
     p, s, stm, trace, w, noise = ctl
-    cycles, frames = buf.cycles, buf.frames
+    footfalls, reflexes, cycles, frames = buf
+    log_every, max_steps, extra_steps = lim
     reflex = np.int64(0)
     n_cycles = 0
     n_frames = 0
     last_cycle = s[L.STATE.cycle]
     k = 0
-    e = K.loop_end(lim.max_steps)
+    e = K.loop_end(max_steps)
     while k < e[K.END.limit]:
         nz = noise[k] if k < noise.shape[0] else 0.0
         lift = controller_step(p, s, stm, trace, w, range_reading(ws[WORLD.belt_x], obs),
@@ -235,12 +236,12 @@ def run_kinematic_trial(leg: KinematicLeg, ts: np.ndarray, ctl: ControllerArrays
         if not math.isfinite(ws[WORLD.flex]):
             ts[S.MONITOR.outcome] = -1.0
             break
-        reflex = monitor(ws, ts, wp, obs, buf.footfalls, buf.reflexes)
-        if lim.log_every > 0 and k % lim.log_every == 0 and n_frames < frames.shape[0]:
+        reflex = monitor(ws, ts, wp, obs, footfalls, reflexes)
+        if log_every > 0 and k % log_every == 0 and n_frames < frames.shape[0]:
             write_frame(frames[n_frames], ws, ts, obs, lift)
             K.write_controller_fields(frames[n_frames], s)
             n_frames += 1
-        K.note_end(e, k, lim.extra_steps, ts)
+        K.note_end(e, k, extra_steps, ts)
     K.close_end(e, k, ts)
     if s[L.STATE.burst_len] >= 0 and n_cycles < cycles.shape[0]:
         n_cycles = K.record_cycle(cycles, n_cycles, s, ws[WORLD.belt_x])

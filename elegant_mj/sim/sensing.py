@@ -160,7 +160,7 @@ def record_reflex(reflexes: np.ndarray, n: int, kind: int, t: float, period: flo
     return n + 1
 
 
-@njit
+@njit(inline="always")
 def note_footing(ts: np.ndarray, footfalls: np.ndarray, down: float, dist: float,
                  past_far: bool, timeout_s: float, dt: float) -> None:
     """Stance, distance, touchdowns and the end of the trial after a step at `ts[MONITOR.t]`,
