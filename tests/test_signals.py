@@ -113,6 +113,43 @@ def test_a_signal_at_any_moment_is_one_line_and_its_exit_code(sig, tmp_path):
         assert _one(sig, d, tmp_path, after_cli=True)
 
 
+_IMPORT_PROBE = """
+import os, signal, sys
+target, sig = sys.argv[1], getattr(signal, sys.argv[2])
+def hook(event, args):
+    if event == "import" and args[0] == target and not sent:
+        sent.append(target)
+        print("sent", flush=True)
+        os.kill(os.getpid(), sig)
+sent = []
+sys.addaudithook(hook)
+sys.argv = ["elegant-mj", *sys.argv[3:]]
+from elegant_mj.entry import main
+main()
+"""
+
+
+@pytest.mark.parametrize("target", ["numba._devicearray", "mujoco._callbacks"])
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_a_signal_inside_numbas_or_mujocos_c_init_is_one_line(sig, target, tmp_path):
+    # The signal is raised as the import of `target` begins, inside a C extension's module
+    # init (numba._dispatcher's, MuJoCo's mujoco._specs). Unheld, numba's init printed the
+    # interrupt's traceback itself (then "ImportError: numba._devicearray failed to import"),
+    # and MuJoCo's discarded it: `learn` ran on to exit 0. cli.held_imports holds the
+    # signals over each package's first import; the signal arrives as the import ends.
+    out = tmp_path / "run"
+    r = subprocess.run([sys.executable, "-c", _IMPORT_PROBE, target, sig.name, "learn",
+                        "--out", str(out), "--trials", "3", "--quiet"], cwd=tmp_path,
+                       capture_output=True, text=True, timeout=600)
+    where = f"{sig.name} at the import of {target}: rc {r.returncode}\n{r.stderr}"
+    assert r.stdout.split() == ["sent"], where  # the import happened, inside the command
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    assert r.returncode == EXIT[sig], where
+    assert len(lines) == 1 and lines[0].startswith(
+        f"elegant-mj: error: interrupted by {sig.name}"), where
+    assert not out.exists() or not any(out.iterdir()), where
+
+
 def test_the_entry_module_imports_nothing_before_its_handlers(tmp_path):
     # The window in which a signal meets Python's defaults ends where the console script
     # imports `elegant_mj.entry`: the package and the entry module must stay that light

@@ -20,6 +20,7 @@ import sys
 from collections.abc import Callable
 from typing import Any
 
+from elegant_mj.cli.held_imports import first_imports_held
 from elegant_mj.errors import ElegantError
 
 EXIT_CODES = {signal.SIGINT: 130, signal.SIGTERM: 143}
@@ -162,7 +163,8 @@ def run_guarded(fn: Callable[[Any], int], arg: Any, *, then_ignore: bool = False
     try:
         try:
             try:
-                code = fn(arg)
+                with first_imports_held():  # numba's and MuJoCo's C inits mishandle a signal
+                    code = fn(arg)
                 sys.stdout.flush()  # a closed pipe shows here, not at interpreter exit
                 return code
             except Exception as exc:
