@@ -8,6 +8,15 @@ import tempfile
 
 import pytest
 
+# A suite started in the background of a non-interactive shell (`pytest &`, nohup, some CI
+# runners) inherits SIGINT ignored, and so would every command the signal tests start: an
+# ignored disposition survives exec, and Python then installs no handler of its own, so their
+# SIGINTs were dropped and the commands ran to their ends (`learn` exit 0 in test_faults; ten
+# minutes per delay in test_signals). Python's own handler, as an interactive start has it:
+# a handled signal is reset to its default at exec, so each command starts as from a shell.
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+
 os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("ELEGANT_MJ_CACHE", os.path.join(tempfile.gettempdir(),
                                                        "elegant_mj_test_cache"))

@@ -56,11 +56,13 @@ wrapper_class
 _.get_images
 _.close_extras
 
-# Landed by the learners' work just before the house's last landing and not yet examined:
-# possibly dead (reported to the lead), whitelisted so that the check stays on for the rest.
+# SteppingVectorEnv._totals: its rows are each leg's Episode.totals (vector._bind), read by
+# Episode.episode_return, so the in-place sum is live; vulture sees only the attribute.
 _._totals
-_.episode_records
-N_SZ
+
+# The import system reads a module's __loader__ (cli.held_imports gives the package its own
+# loader back once the held import ends).
+_.__loader__
 
 # Slots of a named layout that no code reads but that hold their place in an array another
 # library fills: MuJoCo's contact-sensor data (sim.sensing.CONTACT, mjCONDATA order).

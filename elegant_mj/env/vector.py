@@ -227,7 +227,3 @@ class SteppingVectorEnv(VectorEnv):
         """Physics steps each leg took in the last `step` (float64, (num_envs,))."""
         return self._steps
 
-    def episode_records(self) -> list[dict[str, Any]]:
-        """Each leg's current episode summary (`Episode.record`)."""
-        return [env.episode.record(0) for env in self.envs]
-

@@ -55,7 +55,6 @@ class SizeSlots(NamedTuple):
 
 
 SIZE = numbered(SizeSlots)
-N_SZ = len(SIZE)
 
 
 @njit
