@@ -239,7 +239,14 @@ def test_a_damaged_numba_cache_is_compiled_again(tmp_path):
     assert clean.returncode == 0, clean.stderr
     damaged = _cache_with_numba(tmp_path / "d", copy_numba=True)
     (damaged / _cal_entry(cache).name).write_bytes(_cal_entry(cache).read_bytes())
-    sim = next(p for p in (damaged / "numba").glob("*/sim_*"))
+    # This checkout's own: numba names a module's cache folder by its directory's path, and
+    # a cache shared by two checkouts (a clone beside its origin) holds a folder for each.
+    from numba.core.caching import _CacheLocator
+
+    from elegant_mj.sim import kernel
+
+    sim = next((damaged / "numba").glob("*")) / _CacheLocator.get_suitable_cache_subpath(
+        kernel.__file__)
     nbc = next(sim.glob("kernel.run_trial-*.nbc"))
     nbc.write_bytes(nbc.read_bytes()[: nbc.stat().st_size // 2])  # truncated
     next(sim.glob("sensing.monitor_step-*.nbi")).write_bytes(os.urandom(300))  # foreign bytes
