@@ -70,3 +70,8 @@ force_t1
 force_t2
 normal_x
 normal_y
+
+# numba's event Listener interface: numba calls them around every compilation
+# (cli.held_imports holds the signals there).
+_.on_start
+_.on_end

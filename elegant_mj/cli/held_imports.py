@@ -56,6 +56,8 @@ class _HeldLoader:
                 module.__loader__ = self.loader
                 if module.__spec__ is not None:
                     module.__spec__.loader = self.loader
+        if module.__name__ == "numba":
+            _COMPILES.hold()
 
 
 class _HeldFinder:
@@ -74,13 +76,64 @@ class _HeldFinder:
         return None
 
 
+class _CompilesHeld:
+    """Every numba compilation runs with SIGINT/SIGTERM held (numba's "numba:compile" event,
+    nested compiles counted): LLVM calls back into Python as it emits each object
+    (llvmlite's `_raw_object_cache_notify`), and a SIGTERM whose handler raised there was
+    printed by ctypes as "Exception ignored on calling ctypes callback function" with its
+    traceback (a cold `learn` at 0.8 s in test_signals, outside the loop's own held
+    compile). Held, the signal arrives as the compilation ends, outside numba's lock."""
+
+    def __init__(self) -> None:
+        self.listener: Any = None
+
+    def hold(self) -> None:
+        if self.listener is not None or "numba" not in sys.modules:
+            return
+        from numba.core import event
+
+        class Held(event.Listener):
+            depth = 0
+            stack: contextlib.ExitStack | None = None
+
+            def on_start(self, _event: Any) -> None:
+                if self.depth == 0:
+                    self.stack = contextlib.ExitStack()
+                    self.stack.enter_context(signals_held())
+                self.depth += 1
+
+            def on_end(self, _event: Any) -> None:
+                self.depth -= 1
+                if self.depth == 0 and self.stack is not None:
+                    stack, self.stack = self.stack, None
+                    stack.close()  # a held signal is raised here, as the compile ends
+
+        self.listener = Held()
+        event.register("numba:compile", self.listener)
+
+    def release(self) -> None:
+        if self.listener is None:
+            return
+        from numba.core import event
+
+        with contextlib.suppress(ValueError, KeyError):
+            event.unregister("numba:compile", self.listener)
+        self.listener = None
+
+
+_COMPILES = _CompilesHeld()
+
+
 @contextlib.contextmanager
 def first_imports_held() -> Iterator[None]:
-    """While the block runs, the first import of each `HELD` package is held."""
+    """While the block runs, the first import of each `HELD` package is held, and so is
+    every numba compilation."""
     finder = _HeldFinder()
     sys.meta_path.insert(0, finder)
+    _COMPILES.hold()  # numba imported already (a command called from Python)
     try:
         yield
     finally:
         with contextlib.suppress(ValueError):
             sys.meta_path.remove(finder)
+        _COMPILES.release()
