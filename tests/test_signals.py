@@ -248,3 +248,34 @@ def test_an_interrupted_api_call_gives_the_callers_handlers_back():
     child = subprocess.run([sys.executable, "-c", "import signal; print(signal.getsignal("
                             "signal.SIGINT) is signal.SIG_IGN)"], capture_output=True, text=True)
     assert child.stdout.strip() == "False"
+
+
+def test_every_numba_compile_inside_a_command_runs_with_the_signals_held():
+    # A SIGTERM raised inside LLVM's callback into Python while numba emits an object was
+    # printed by ctypes with its traceback; cli.held_imports holds the signals over every
+    # compilation while a command runs. A listener registered after it sees the handlers
+    # swapped for the one that only notes a signal, and the command's back afterwards.
+    from numba import njit
+    from numba.core import event
+
+    from elegant_mj.cli.held_imports import first_imports_held
+
+    seen = []
+
+    class Spy(event.Listener):
+        def on_start(self, _event):
+            seen.append(signal.getsignal(signal.SIGINT))
+
+        def on_end(self, _event):
+            pass
+
+    outside = signal.getsignal(signal.SIGINT)
+    spy = Spy()
+    with first_imports_held():
+        event.register("numba:compile", spy)
+        try:
+            njit(lambda x: x + 1)(1)  # a new function: compiled here
+        finally:
+            event.unregister("numba:compile", spy)
+    assert seen and all(h is not outside for h in seen), seen
+    assert signal.getsignal(signal.SIGINT) is outside
