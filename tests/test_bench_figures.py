@@ -9,13 +9,18 @@ import json
 def test_bench_summary_sets_each_figure_against_its_goal(tmp_path):
 
     from elegant_mj.bench.main import summary
-    from elegant_mj.bench.studies_bench import learning_steps
+    from elegant_mj.bench.studies_bench import simulated_steps
 
     run = tmp_path / "runs" / "a"
     run.mkdir(parents=True)
     (run / "trials.jsonl").write_text("".join(json.dumps({"trial": k, "physics_steps": 100 * k})
                                               + "\n" for k in (1, 2, 3)))
-    assert learning_steps(tmp_path / "runs") == 600
+    # The frozen tests after training are simulated too; a course trial names its course.
+    (run / "post.jsonl").write_text("".join(json.dumps(
+        {"trial": k, "physics_steps": 1000, "course": [{"height": 0.5}]}) + "\n"
+        for k in (1, 2)) + json.dumps({"trial": 3, "physics_steps": 7, "course": None}) + "\n")
+    (run / "unit.json").write_text("{}")
+    assert simulated_steps(tmp_path / "runs") == {"single": 607, "course": 2000}
     res = {"throughput": {"logging_overhead_fraction": 0.11, "logging_cpu_overhead_fraction": 0.05},
            "reproduce": {"warm": {"ratio": 0.86}, "cold": {"ratio": 0.7}},
            "studies": {"gating": {"ratio": 0.7}, "noise": {"ratio": 0.69}}}
@@ -77,3 +82,27 @@ def test_a_wall_clock_step_during_the_batch_changes_no_figure():
               "analysis_s": {"physical": 1.3}}
     b = breakdown(timing, 10.0, 2, 1e-5)
     assert (b["physics_limited_s"], b["idle_worker_s"], b["planning_s"]) == (7.0, 2.0, 0.2)
+
+
+def test_the_bare_replay_steps_through_the_closed_loops_own_trajectory():
+    """The physics-limited times price each trial at a bare `mj_step` replay of recorded
+    controls: on both models (one obstacle; a course, placed as the trial had it) the replay
+    ends where the closed loop ended, bit for bit."""
+    import numpy as np
+
+    from elegant_mj.bench.main import bare_replay_rate, recorded_controls
+    from elegant_mj.bench.studies_bench import model_config
+    from elegant_mj.config import Config
+    from elegant_mj.sim.calibration import calibrate, params_for
+    from elegant_mj.sim.trial import TrialRunner
+
+    for model in ("single", "course"):
+        cfg = model_config(Config(), model)
+        cal = calibrate(cfg)
+        (rec,) = recorded_controls(cfg, cal, 1, 0)
+        assert (rec.course is not None) == (model == "course")
+        closed = TrialRunner(cfg, params_for(cfg, cal))
+        assert closed.run(rec.d0).physics_steps == len(rec.controls)
+        bare = TrialRunner(cfg, params_for(cfg, cal))
+        assert bare_replay_rate(bare, [rec]) > 0
+        np.testing.assert_array_equal(bare.physics.data.qpos, closed.physics.data.qpos)

@@ -24,7 +24,7 @@ from __future__ import annotations
 import json
 import statistics
 import time
-from typing import Any
+from typing import Any, NamedTuple
 
 import mujoco
 import numpy as np
@@ -36,9 +36,18 @@ from elegant_mj.sim.native import MJ_STEP
 from elegant_mj.sim.trial import TrialRunner, d0_for_trial
 
 
-def recorded_controls(cfg: Config, cal: Any, trials: int, first: int) -> list[tuple[float,
-                                                                                   np.ndarray]]:
-    """(d0, controls) of closed-loop trials with the default weights-at-zero controller."""
+class Recorded(NamedTuple):
+    """A closed-loop trial's start, its actuator controls step by step, and its course (None
+    on the one-obstacle model): what a bare replay steps through."""
+
+    d0: float
+    controls: np.ndarray
+    course: Any = None
+
+
+def recorded_controls(cfg: Config, cal: Any, trials: int, first: int) -> list[Recorded]:
+    """Closed-loop trials with the default weights-at-zero controller (`cfg`'s model: on
+    courses with `course.enabled`)."""
     from elegant_mj.sim import kernel as K
 
     rec = TrialRunner(cfg, params_for(cfg, cal), log_every=1)
@@ -46,32 +55,38 @@ def recorded_controls(cfg: Config, cal: Any, trials: int, first: int) -> list[tu
     v = cfg.model.belt_speed * cfg.model.unit_length
     for i in range(first, first + trials):
         d0 = d0_for_trial(cfg, 0, i)
-        f = rec.run(d0).frames
+        res = rec.run(d0)
+        f = res.frames
         assert f is not None
         down_before = np.concatenate([[1.0], f[:-1, K.FRAME.down]])
         controls = np.zeros((len(f), rec.physics.model.nu))
         controls[:, rec.physics.muscle_id] = f[:, K.FRAME.lift]
         controls[:, rec.physics.belt_id] = np.where(down_before > 0, 0.0, -v)
-        out.append((d0, controls))
+        out.append(Recorded(d0, controls, res.course))
     return out
 
 
-def bare_replay_rate(runner: TrialRunner, recorded: list[tuple[float, np.ndarray]]) -> float:
+def bare_replay_rate(runner: TrialRunner, recorded: list[Recorded]) -> float:
+    """Bare `mj_step`s per second through `recorded`, each trial's course (if any) placed as
+    its closed loop had it."""
+    from elegant_mj.sim import course as C
     from elegant_mj.sim import kernel as K
 
     ph = runner.physics
     m, d = ph.model.ptr, ph.data.ptr
     steps = 0
     elapsed = 0.0
-    for d0, controls in recorded:
-        ph.reset_trial(d0)
+    for r in recorded:
+        if r.course is not None:
+            C.place(ph, r.course)
+        ph.reset_trial(r.d0)
         t = time.perf_counter()
-        steps += K.replay_controls(MJ_STEP, m._address, d._address, d.ctrl, controls)
+        steps += K.replay_controls(MJ_STEP, m._address, d._address, d.ctrl, r.controls)
         elapsed += time.perf_counter() - t
     return steps / elapsed
 
 
-def _bare_with_timer(runner: TrialRunner, recorded: list[tuple[float, np.ndarray]]) -> float:
+def _bare_with_timer(runner: TrialRunner, recorded: list[Recorded]) -> float:
     from elegant_mj.sim.native import profiling_timer
 
     profiling_timer(True)
@@ -106,7 +121,7 @@ def run_bench(cfg: Config | None = None, repeats: int = 5, trials: int = 10) -> 
     runner = TrialRunner(cfg, params_for(cfg, cal))
     runner.run(6.5)  # compile
     recorded = recorded_controls(cfg, cal, trials, 0)
-    steps = int(sum(len(c) for _, c in recorded))
+    steps = int(sum(len(r.controls) for r in recorded))
     bare, bare_const, closed, timed = [], [], [], []
     extra: dict[str, list[float]] = {}
     extras = _extra_paths(cfg, cal, trials)

@@ -2,13 +2,16 @@
 
 Each study runs in a fresh process (`elegant-mj study NAME --quick`, warm caches) and its wall
 time is set beside its physics-limited time, as `bench --reproduce` does for the reproduction:
-the physics steps of its learning runs (summed from their trials.jsonl) x the cost of one bare
-`mj_step` with every worker's core stepping, sampled `SAMPLES` times before and after the run
-(median) / workers.
+the physics steps of every trial it simulated (its learning runs' trials.jsonl and the frozen
+tests after them, post.jsonl) x the cost of one bare `mj_step` of the model that trial ran on,
+with every worker's core stepping, sampled `SAMPLES` times before and after the run (median)
+/ workers. A course trial runs on the model with `course.max_obstacles` boxes, whose bare step
+costs more than the one-obstacle model's, so the course study samples both.
 """
 
 from __future__ import annotations
 
+import copy
 import hashlib
 import json
 import os
@@ -27,13 +30,29 @@ STUDIES = ("gating", "course", "noise")
 GOAL_RATIO = 0.7
 
 
-def learning_steps(out: Path) -> int:
-    """Physics steps of every learning trial under `out` (each trials.jsonl line's count)."""
-    steps = 0
-    for path in sorted(out.rglob("trials.jsonl")):
+MODELS = ("single", "course")
+"""The models a study's trials run on: the one obstacle, or a course of boxes."""
+
+
+def simulated_steps(out: Path) -> dict[str, int]:
+    """Physics steps of every trial recorded under `out` (any `*.jsonl` line with a
+    `physics_steps`: learning trials and frozen tests), by model: "course" for a trial whose
+    record names its course, else "single"."""
+    steps = dict.fromkeys(MODELS, 0)
+    for path in sorted(out.rglob("*.jsonl")):
         with open(path) as fh:
-            steps += sum(int(json.loads(line)["physics_steps"]) for line in fh if line.strip())
+            for line in fh:
+                r = json.loads(line) if line.strip() else {}
+                if "physics_steps" in r:
+                    steps["course" if r.get("course") else "single"] += int(r["physics_steps"])
     return steps
+
+
+def model_config(cfg: Config, model: str) -> Config:
+    """`cfg` as the trials of `model` run it."""
+    c = copy.deepcopy(cfg)
+    c.course.enabled = model == "course"
+    return c
 
 
 def run_study_process(name: str, out: Path, workers: int) -> float:
@@ -52,26 +71,36 @@ def bench_studies(cfg: Config, workers: int | None = None,
                   names: tuple[str, ...] = STUDIES) -> dict[str, Any]:
     n = workers or os.cpu_count() or 1
 
-    def samples() -> list[float]:
-        return [concurrent_bare_step_s(cfg, n) for _ in range(SAMPLES)]
+    def samples(model: str) -> list[float]:
+        c = model_config(cfg, model)
+        return [concurrent_bare_step_s(c, n) for _ in range(SAMPLES)]
 
     res: dict[str, Any] = {"workers": n, "goal_ratio": GOAL_RATIO}
     with tempfile.TemporaryDirectory(prefix="elegant-mj-bench-studies-") as tmp:
-        before = samples()
+        before = {"single": samples("single")}
         for name in names:
+            models = MODELS if name == "course" else ("single",)
+            before.update({m: samples(m) for m in models if m not in before})
             out = Path(tmp) / name
             wall = run_study_process(name, out, n)
-            after = samples()
-            step_s = statistics.median(before + after)
-            steps = learning_steps(out / "runs")
-            limited = steps * step_s / n
+            after = {m: samples(m) for m in models}
+            steps = simulated_steps(out / "runs")
+            unpriced = [m for m in MODELS if steps[m] and m not in models]
+            if unpriced:
+                raise RuntimeError(f"study {name} ran trials on the {unpriced} model, "
+                                   f"whose bare cost this bench did not sample")
+            step_s = {m: statistics.median(before[m] + after[m]) for m in models}
+            limited = sum(steps[m] * step_s[m] for m in models) / n
             results = (out / "results.json").read_bytes()
             res[name] = {"wall_s": round(wall, 2), "physics_limited_s": round(limited, 2),
-                         "ratio": round(limited / wall, 3), "physics_steps": steps,
-                         "bare_mj_step_us": round(step_s * 1e6, 3),
-                         "bare_mj_step_us_measured": [round(x * 1e6, 3)
-                                                      for x in before + after],
+                         "ratio": round(limited / wall, 3),
+                         "physics_steps": sum(steps.values()),
+                         "physics_steps_by_model": {m: steps[m] for m in models},
+                         "bare_mj_step_us": {m: round(step_s[m] * 1e6, 3) for m in models},
+                         "bare_mj_step_us_measured": {
+                             m: [round(x * 1e6, 3) for x in before[m] + after[m]]
+                             for m in models},
                          "results_sha256": hashlib.sha256(results).hexdigest()}
-            before = after
+            before = {"single": after["single"]}
     res["load_average_1min"] = round(os.getloadavg()[0], 2)
     return res
