@@ -63,6 +63,7 @@ def reproduce(cfg: Config, out: Path, full: bool = False, backend: Backend = Bac
               sizes: dict[str, dict[str, Any]] | None = None) -> dict[str, Any]:
     from elegant_mj.experiments import columns as C
     from elegant_mj.sim.run_files import check_tree, refuse_overwrite
+    from elegant_mj.sim.world import prepare_loops
 
     t0 = time.perf_counter()
     sz = resolve_sizes(full, sizes)
@@ -78,6 +79,7 @@ def reproduce(cfg: Config, out: Path, full: bool = False, backend: Backend = Bac
                 check_resume(c, out / C.DIRS[key], sz)
     worlds.append(("physical", cfg))
     dirs = {key: out / C.DIRS[key] for key, _ in worlds[:-1]} | {"physical": out}
+    loops_s = prepare_loops([c for _, c in worlds])  # both worlds' compiles at once
     plans = [(key, plan_world(c, dirs[key], sz)) for key, c in worlds]
     batch = _batch([p for _, p in plans], backend)
     graded, analysis = {}, {}
@@ -96,7 +98,8 @@ def reproduce(cfg: Config, out: Path, full: bool = False, backend: Backend = Bac
     write_text_atomic(out / "timing.json", json.dumps(
         {**batch, "wall_s": round(wall, 2), "analysis_s": analysis,
          "calibration_s": round(sum(p.calibration_s for _, p in plans), 3),
-         "warm_up_s": round(sum(p.warm_up_s for _, p in plans), 3)}, indent=2) + "\n")
+         "warm_up_s": round(loops_s + sum(p.warm_up_s for _, p in plans), 3)}, indent=2)
+        + "\n")
     if backend.progress:
         print(f"reproduce: {batch['runs']} learning runs ({batch['run_now']} run now) in "
               f"{len(worlds)} world(s), {wall:.0f} s; report in {out / 'REPORT.md'}")

@@ -18,8 +18,10 @@ the child's compile is the one used, and the trials do not depend on which proce
 
 from __future__ import annotations
 
+import contextlib
 import os
 import threading
+from collections.abc import Callable, Iterator
 from typing import Any
 
 import numpy as np
@@ -48,10 +50,38 @@ SENSING = (
 )
 
 
-def loop_cached() -> bool:
-    """Whether numba's cache holds the compiled loop for these sources (see `_jit`)."""
+def loop_cached(loop: str = "kernel.run_trial") -> bool:
+    """Whether numba's cache holds the compiled `loop` (module.function) for these sources
+    (see `_jit`)."""
     root = _jit.cache_dir()
-    return root.is_dir() and any(root.rglob("kernel.run_trial-*.nbi"))
+    return root.is_dir() and any(root.rglob(f"{loop}-*.nbi"))
+
+
+def can_compile_beside() -> bool:
+    """Whether a forked child can compile beside this process, safely and usefully: a second
+    core, and no other thread here (a fork copies only the calling thread, so locks held by
+    others would stay locked in the child)."""
+    return ((os.cpu_count() or 1) > 1 and hasattr(os, "fork")
+            and threading.active_count() == 1)
+
+
+@contextlib.contextmanager
+def beside(work: Callable[[], Any]) -> Iterator[None]:
+    """`work` (a compile into numba's disk cache) in a forked child while the block runs
+    here; the block's end waits for the child. A child that fails leaves the cache without
+    its functions, and their first call here compiles them after all."""
+    pid = os.fork()
+    if pid == 0:  # the child: compile into the cache, then leave without clean-up
+        code = 1
+        try:
+            work()
+            code = 0
+        finally:
+            os._exit(code)
+    try:
+        yield
+    finally:
+        os.waitpid(pid, 0)
 
 
 def is_ready(loop: Any) -> bool:
@@ -71,8 +101,7 @@ def run_loop(loop: Any, *args: Any) -> Any:
     if loop.signatures:
         return loop(*args)
     with signals_held():
-        if (loop is K.run_trial and not loop_cached() and (os.cpu_count() or 1) > 1
-                and hasattr(os, "fork") and threading.active_count() == 1):
+        if loop is K.run_trial and not loop_cached() and can_compile_beside():
             _compile_controller_beside()
         return loop(*args)
 
@@ -80,17 +109,7 @@ def run_loop(loop: Any, *args: Any) -> Any:
 def _compile_controller_beside() -> None:
     """The controller compiled into the cache by a forked child while this process compiles
     the sensing functions; `run_trial`'s compile then loads both."""
-    pid = os.fork()
-    if pid == 0:  # the child: compile into the cache, then leave without clean-up
-        code = 1
-        try:
-            fn, sig = CONTROLLER
-            fn.compile(sig)
-            code = 0
-        finally:
-            os._exit(code)
-    try:
-        for fn, sig in SENSING:
-            fn.compile(sig)
-    finally:
-        os.waitpid(pid, 0)
+    fn, sig = CONTROLLER
+    with beside(lambda: fn.compile(sig)):
+        for f, s in SENSING:
+            f.compile(s)

@@ -74,3 +74,28 @@ def prepare_loop(cfg: Config) -> float:
     params = stepper_params(cfg, 1.0, 1.0, 1.0, 1.0, 0.0, learn=False)
     make_runner(cfg, params).run(cfg.trial.d0_min, max_steps=1)
     return time.perf_counter() - t
+
+
+def prepare_loops(cfgs: list[Config]) -> float:
+    """`prepare_loop` for each world among `cfgs`; the seconds it took. With both worlds to
+    prepare on a cold cache, the kinematic loop is compiled into the cache by a forked child
+    while this process compiles the physical one (`warm_up.beside`), and then loaded from it:
+    the two compiles, 4-8 s each on two cores, overlap instead of following each other. The
+    code is the same whichever process compiled it."""
+    import time
+
+    from elegant_mj.files import signals_held
+    from elegant_mj.sim import kernel, kinematic
+    from elegant_mj.sim import warm_up as W
+
+    t = time.perf_counter()
+    worlds = {c.world.kind: c for c in cfgs}
+    phys, kin = worlds.get("physical"), worlds.get("kinematic")
+    if (phys is not None and kin is not None and not W.is_ready(kernel.run_trial)
+            and not W.is_ready(kinematic.run_kinematic_trial)
+            and not W.loop_cached("kinematic.run_kinematic_trial") and W.can_compile_beside()):
+        with signals_held(), W.beside(lambda: prepare_loop(kin)):
+            prepare_loop(phys)
+    for c in worlds.values():
+        prepare_loop(c)
+    return time.perf_counter() - t
