@@ -105,6 +105,9 @@ def check_manifest(out: Path, want: dict[str, Any]) -> None:
 
 
 def plan_points(pts: list[dict[str, Any]], out: Path, sz: dict[str, Any]) -> list[WorldPlan]:
+    from elegant_mj.sim.world import prepare_loops
+
+    prepare_loops([p["cfg"] for p in pts])  # --world both: the two worlds' compiles at once
     return [plan_world(p["cfg"], out / p["world"] / p["point"], sz) for p in pts]
 
 
