@@ -84,9 +84,14 @@ def beside(work: Callable[[], Any]) -> Iterator[None]:
         os.waitpid(pid, 0)
 
 
+_READY: set[int] = set()
+"""The loops `run_loop` has called here (or a parent before its fork): numba's `signatures`
+builds a list of types per look, 50 us a trial, more than a kinematic trial's controller."""
+
+
 def is_ready(loop: Any) -> bool:
     """Whether this process holds `loop` compiled (loaded, compiled, or inherited by a fork)."""
-    return bool(loop.signatures)
+    return id(loop) in _READY or bool(loop.signatures)
 
 
 def run_loop(loop: Any, *args: Any) -> Any:
@@ -98,12 +103,17 @@ def run_loop(loop: Any, *args: Any) -> Any:
     line. The controller is compiled in a forked child only when that is safe and useful: the
     physical loop, a cold cache, a second core, and no other thread in this process (a fork
     copies only the calling thread, so locks held by others would stay locked in the child)."""
+    if id(loop) in _READY:
+        return loop(*args)
     if loop.signatures:
+        _READY.add(id(loop))
         return loop(*args)
     with signals_held():
         if loop is K.run_trial and not loop_cached() and can_compile_beside():
             _compile_controller_beside()
-        return loop(*args)
+        out = loop(*args)
+    _READY.add(id(loop))
+    return out
 
 
 def _compile_controller_beside() -> None:
