@@ -217,7 +217,7 @@ def run_unit(unit: Unit) -> dict[str, Any]:
     under "timing", where its seconds went (not written: it differs from run to run)."""
     import numpy as np
 
-    from elegant_mj.logs.run_logger import optional_logger
+    from elegant_mj.logs.optional import optional_logger
     from elegant_mj.sim.runner import learn
     from elegant_mj.sim.world import prepare_loop
 

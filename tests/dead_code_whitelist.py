@@ -75,3 +75,7 @@ normal_y
 # (cli.held_imports holds the signals there).
 _.on_start
 _.on_end
+
+# A module-level __getattr__ (PEP 562): the import system calls it for a name the module does
+# not define (sim.native.MJ_STEP, looked up when first imported, MuJoCo's library with it).
+__getattr__

@@ -24,7 +24,6 @@ from __future__ import annotations
 import atexit
 import contextlib
 import json
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -386,14 +385,3 @@ def run_logger(cfg: Config, path: str | Path, **kwargs: Any) -> McapRunLogger:
 
         kwargs["calibration"] = calibrate(cfg)  # cached: learn() reuses it
     return McapRunLogger(path, cfg, **kwargs)
-
-
-@contextlib.contextmanager
-def optional_logger(cfg: Config, path: str | Path, **kwargs: Any) -> Iterator[Any]:
-    """`run_logger(cfg, path)` if `cfg.log.mcap`, else None; closed on leaving the block."""
-    logger = run_logger(cfg, path, **kwargs) if cfg.log.mcap else None
-    try:
-        yield logger
-    finally:
-        if logger is not None:
-            logger.close()

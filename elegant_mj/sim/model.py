@@ -11,14 +11,17 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import mujoco
 import numpy as np
 
 from elegant_mj.config import Config
 from elegant_mj.config.declare import SCALE
 from elegant_mj.files import write_text_atomic
 from elegant_mj.models import models_dir
+
+if TYPE_CHECKING:  # MuJoCo is imported where a model is built: the kinematic world never is
+    import mujoco
 
 MODELS_DIR = models_dir()
 SCENE_XML = MODELS_DIR / "scene.xml"
@@ -31,11 +34,19 @@ OBSTACLE_DEPTH_M = 0.08
 FIRST_OBSTACLE_LOCAL_M = 1.0
 """Belt-frame x of the first obstacle's near face, m (before unit scaling)."""
 
-# Contact-sensor data: found, force (3, contact frame, normal first), dist, normal (3).
-_CON_DATA = (1 << int(mujoco.mjtConDataField.mjCONDATA_FOUND)) | (
-    1 << int(mujoco.mjtConDataField.mjCONDATA_FORCE)) | (
-    1 << int(mujoco.mjtConDataField.mjCONDATA_DIST)) | (
-    1 << int(mujoco.mjtConDataField.mjCONDATA_NORMAL))
+
+
+def _con_data() -> int:
+    """Contact-sensor data: found, force (3, contact frame, normal first), dist, normal (3)."""
+    import mujoco
+
+    f = mujoco.mjtConDataField
+    bits = 0
+    for x in (f.mjCONDATA_FOUND, f.mjCONDATA_FORCE, f.mjCONDATA_DIST, f.mjCONDATA_NORMAL):
+        bits |= 1 << int(x)
+    return bits
+
+
 REDUCE_NETFORCE = 3
 REDUCE_MINDIST = 1
 
@@ -86,6 +97,8 @@ def build_spec(cfg: Config, obstacles: list[Obstacle] | None = None,
     MuJoCo's midphase (the belt body's precomputed bounding-volume tree), so that obstacle
     boxes can be moved and resized through the model's fields, trial after trial
     (`elegant_mj.sim.course`); the broadphase still prunes by each geom's own bounds."""
+    import mujoco
+
     if obstacles is None:
         obstacles = [Obstacle(cfg.trial.scale)]
     spec = mujoco.MjSpec.from_file(str(SCENE_XML))
@@ -141,7 +154,7 @@ def build_spec(cfg: Config, obstacles: list[Obstacle] | None = None,
         s.objname = geom
         s.reftype = mujoco.mjtObj.mjOBJ_GEOM
         s.refname = other
-        s.intprm[0] = _CON_DATA
+        s.intprm[0] = _con_data()
         s.intprm[1] = reduce
         s.intprm[2] = 1
 

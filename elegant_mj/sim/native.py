@@ -14,16 +14,22 @@ another address in every process, so a baked-in address would make the loop unca
 from __future__ import annotations
 
 import ctypes
+import functools
 import glob
 import os
+from typing import Any
 
-import mujoco
 from llvmlite import ir
 from numba import types
 from numba.extending import intrinsic
 
 
-def _load() -> ctypes.CDLL:
+@functools.cache
+def _lib() -> ctypes.CDLL:
+    """The MuJoCo library the bindings loaded, at the first use of an entry point: the
+    compiled loops' intrinsics below need no MuJoCo, so the kinematic world never imports it."""
+    import mujoco
+
     here = os.path.dirname(mujoco.__file__)
     for pattern in ("libmujoco.so*", "libmujoco*.dylib", "mujoco*.dll"):
         found = sorted(glob.glob(os.path.join(here, pattern)))
@@ -32,22 +38,25 @@ def _load() -> ctypes.CDLL:
     raise ImportError(f"cannot find the MuJoCo shared library next to {mujoco.__file__}")
 
 
-_lib = _load()
-
-
 def _address(name: str) -> int:
-    fn = getattr(_lib, name)
+    fn = getattr(_lib(), name)
     addr = ctypes.cast(fn, ctypes.c_void_p).value
     assert addr, name
     return int(addr)
 
 
-MJ_STEP = _address("mj_step")
-"""Address of `void mj_step(const mjModel*, mjData*)` in this process."""
+@functools.cache
+def _timer() -> tuple[ctypes.c_void_p, Any]:
+    """MuJoCo's `mjcb_time`, and the clock that mujoco's Python bindings (4.x) install there
+    when imported (read before anything here changes it)."""
+    t = ctypes.c_void_p.in_dll(_lib(), "mjcb_time")
+    return t, t.value
 
-_TIMER = ctypes.c_void_p.in_dll(_lib, "mjcb_time")
-_BINDINGS_TIMER = _TIMER.value
-"""The clock that mujoco's Python bindings (4.x) install as `mjcb_time` when imported."""
+
+def __getattr__(name: str) -> Any:
+    if name == "MJ_STEP":  # the address of `void mj_step(const mjModel*, mjData*)` here
+        return _address("mj_step")
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def profiling_timer(enabled: bool) -> None:
@@ -59,13 +68,16 @@ def profiling_timer(enabled: bool) -> None:
     turns it off; the physics does not depend on it (a test checks trials bit for bit). A
     timer installed with `mujoco.set_mjcb_time(f)` is the user's and is left alone.
     """
+    import mujoco
+
     if mujoco.get_mjcb_time() is not None:
         return
-    _TIMER.value = _BINDINGS_TIMER if enabled else None
+    timer, bindings = _timer()
+    timer.value = bindings if enabled else None
 
 
 def profiling_timer_on() -> bool:
-    return _TIMER.value is not None
+    return _timer()[0].value is not None
 
 
 @intrinsic

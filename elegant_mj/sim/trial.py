@@ -17,7 +17,6 @@ from elegant_mj.sim import sensing as S
 from elegant_mj.sim.cancel import between_trials
 from elegant_mj.sim.course import Course
 from elegant_mj.sim.model import Obstacle
-from elegant_mj.sim.physics import LegPhysics
 from elegant_mj.sim.warm_up import run_loop
 
 
@@ -174,6 +173,8 @@ class TrialRunner(RunnerCore):
 
     def __init__(self, cfg: Config, params: StepperParams, obstacles: list[Obstacle] | None = None,
                  weights: np.ndarray | None = None, seed: int = 0, log_every: int = 0) -> None:
+        from elegant_mj.sim.physics import LegPhysics  # MuJoCo: the physical world's only
+
         self.course_mode = cfg.course.enabled and obstacles is None
         """Each trial runs a course drawn from (seed, trial) (`course.enabled`)."""
         if self.course_mode:
