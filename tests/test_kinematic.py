@@ -374,3 +374,18 @@ def test_mcap_log_of_the_kinematic_world_has_the_same_topics(tmp_path):
     assert run["world"] == "kinematic" and run["timestep_s"] == "0.01"
     assert run["frame_rate_hz"] == "50" and run["log_every"] == "2"
     assert len(li.trials) == 3
+
+
+def test_the_kinematic_world_never_imports_mujoco_nor_a_logs_modules(tmp_path):
+    """A kinematic run steps no MuJoCo model and writes no log: MuJoCo, dm_control and the
+    MCAP modules stay unimported (0.3 s of start-up, and as much in every worker, before)."""
+    import subprocess
+    import sys
+
+    code = ("import sys; from elegant_mj.cli.main import main; "
+            f"rc = main(['learn', '--world', 'kinematic', '--trials', '3', '--out', "
+            f"{str(tmp_path / 'k')!r}]); "
+            "print(rc, *(m in sys.modules for m in ('mujoco', 'dm_control', 'mcap')))")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                       timeout=300)
+    assert r.stdout.split()[-4:] == ["0", "False", "False", "False"], r.stderr[-2000:]
