@@ -279,3 +279,47 @@ def test_every_numba_compile_inside_a_command_runs_with_the_signals_held():
             event.unregister("numba:compile", spy)
     assert seen and all(h is not outside for h in seen), seen
     assert signal.getsignal(signal.SIGINT) is outside
+
+
+_IN_CALLBACK = """
+import os, signal, sys
+sys.path.insert(0, sys.argv[2])
+from elegant_mj.cli.safety import run_guarded
+
+def command(argv):
+    sent = []
+
+    def tracer(frame, event, arg):
+        # The signal sent from inside importlib's module-lock callback: it is handled there.
+        if (event == "call" and not sent and frame.f_code.co_name == "cb"
+                and frame.f_code.co_filename == "<frozen importlib._bootstrap>"):
+            sent.append(1)
+            os.kill(os.getpid(), getattr(signal, sys.argv[1]))
+
+    sys.settrace(tracer)
+    import fresh_a, fresh_b  # noqa: F401  (imported for the first time: their locks die)
+    sys.settrace(None)
+    import time
+    time.sleep(3)
+    print("ran on", sent, file=sys.stderr)
+    return 0
+
+sys.exit(run_guarded(command, None))
+"""
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_inside_an_import_locks_callback_is_one_line_not_exception_ignored(tmp_path,
+                                                                                     sig):
+    """Raised inside importlib's weakref callback `_get_module_lock.<locals>.cb` (run as an
+    import releases its lock), the interrupt was printed as "Exception ignored in: ..." with a
+    traceback and dropped, and the command ran on (test_signals' sweep hit it once, a SIGTERM
+    0.3 s into `learn`). Now it comes again a moment later, out of there."""
+    for name in ("fresh_a", "fresh_b"):
+        (tmp_path / f"{name}.py").write_text("X = 1\n")
+    r = subprocess.run([sys.executable, "-c", _IN_CALLBACK, sig.name, str(tmp_path)],
+                       capture_output=True, text=True, timeout=60)
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    assert r.returncode == EXIT[sig], r.stderr
+    assert len(lines) == 1 and lines[0].startswith(f"elegant-mj: error: interrupted by "
+                                                   f"{sig.name}"), r.stderr

@@ -63,6 +63,29 @@ def _interrupt_text(signum: int) -> str:
             f"where the command has it)")
 
 
+def _swallowing(frame: Any) -> bool:
+    """Whether an exception raised at `frame` would not unwind the command: inside a weakref
+    callback of importlib's module locks (`_get_module_lock.<locals>.cb`, run as an import
+    releases its lock) or an object's `__del__` (or a few calls below one), where Python
+    prints it as "Exception ignored in: ..." with its traceback and goes on. A SIGTERM 0.3 s
+    into `learn` landed in that callback once (test_signals, in one CI run of six)."""
+    f, depth = frame, 0
+    while f is not None and depth < _SWALLOW_DEPTH:
+        code = f.f_code
+        if code.co_name == "__del__" or (code.co_name == "cb"
+                                         and code.co_filename == "<frozen importlib._bootstrap>"):
+            return True
+        f, depth = f.f_back, depth + 1
+    return False
+
+
+_SWALLOW_DEPTH = 4
+"""Frames looked at, from the one a signal interrupted."""
+_DEFER_S = 0.002
+"""How long a signal that landed in such a frame waits to come again (the callback takes
+microseconds)."""
+
+
 class _Signals:
     """Turns the first SIGINT/SIGTERM into `Interrupted` in the main process."""
 
@@ -83,6 +106,16 @@ class _Signals:
             if not _said:
                 say(_interrupt_text(self.first))
             os._exit(EXIT_CODES[self.first])
+        if _swallowing(frame):
+            # Raised here, Interrupted would be printed as "Exception ignored" and dropped: the
+            # signal comes again in a moment, from a timer (raised now, it would be handled
+            # at once, still in there), when the callback has long returned.
+            import threading
+
+            again = threading.Timer(_DEFER_S, os.kill, (self.pid, signum))
+            again.daemon = True
+            again.start()
+            return
         self.first = signum
         self._watch(signum)
         raise Interrupted(signum)
