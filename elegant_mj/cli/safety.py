@@ -63,6 +63,13 @@ def _interrupt_text(signum: int) -> str:
             f"where the command has it)")
 
 
+_SWALLOW_DEPTH = 4
+"""Frames looked at, from the one a signal interrupted."""
+_DEFER_S = 0.002
+"""How long a signal that landed in such a frame waits to come again (the callback takes
+microseconds)."""
+
+
 def _swallowing(frame: Any) -> bool:
     """Whether an exception raised at `frame` would not unwind the command: inside a weakref
     callback of importlib's module locks (`_get_module_lock.<locals>.cb`, run as an import
@@ -77,13 +84,6 @@ def _swallowing(frame: Any) -> bool:
             return True
         f, depth = f.f_back, depth + 1
     return False
-
-
-_SWALLOW_DEPTH = 4
-"""Frames looked at, from the one a signal interrupted."""
-_DEFER_S = 0.002
-"""How long a signal that landed in such a frame waits to come again (the callback takes
-microseconds)."""
 
 
 class _Signals:

@@ -8,6 +8,7 @@ configuration (time step, muscle time constant, servo gains, belt limits) and, i
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -35,7 +36,7 @@ FIRST_OBSTACLE_LOCAL_M = 1.0
 """Belt-frame x of the first obstacle's near face, m (before unit scaling)."""
 
 
-
+@functools.cache
 def _con_data() -> int:
     """Contact-sensor data: found, force (3, contact frame, normal first), dist, normal (3)."""
     import mujoco

@@ -103,9 +103,7 @@ def run_loop(loop: Any, *args: Any) -> Any:
     line. The controller is compiled in a forked child only when that is safe and useful: the
     physical loop, a cold cache, a second core, and no other thread in this process (a fork
     copies only the calling thread, so locks held by others would stay locked in the child)."""
-    if id(loop) in _READY:
-        return loop(*args)
-    if loop.signatures:
+    if is_ready(loop):
         _READY.add(id(loop))
         return loop(*args)
     with signals_held():
