@@ -16,6 +16,7 @@ everywhere else, and tests/test_one_writer.py the methods and builtins ruff cann
 
 from __future__ import annotations
 
+import _signal
 import contextlib
 import os
 import signal
@@ -26,6 +27,7 @@ from pathlib import Path
 from typing import IO, Any
 
 _HELD = {signal.SIGINT, signal.SIGTERM}
+_HELD_NUMBERS = tuple(int(s) for s in sorted(_HELD))
 
 
 def _umask() -> int:
@@ -66,15 +68,18 @@ def signals_held() -> Iterator[None]:
         if signum not in caught:
             caught.append(signum)
 
-    old = {s: signal.getsignal(s) for s in _HELD}
+    # `_signal`, the C module `signal` wraps: its `signal`/`getsignal` convert every handler to
+    # and from enums, 27 us for this block against 4 us here. Every trial holds signals twice
+    # (its line, its log), which is a tenth of a kinematic trial's Python. Same handlers.
+    old = {s: _signal.getsignal(s) for s in _HELD_NUMBERS}
     held = [s for s, h in old.items() if h is not None]  # None: set outside Python; left be
     for s in held:
-        signal.signal(s, note)
+        _signal.signal(s, note)
     try:
         yield
     finally:
         for s in held:
-            signal.signal(s, old[s])
+            _signal.signal(s, old[s])
         for s in caught:
             signal.raise_signal(s)  # handled now, by the handler the block found
 

@@ -152,3 +152,17 @@ def test_config_round_trips_through_toml_unchanged(tmp_path):
         assert dataclasses.asdict(back) == dataclasses.asdict(cfg)
         save_toml(back, tmp_path / "d.toml")
         assert (tmp_path / "c.toml").read_bytes() == (tmp_path / "d.toml").read_bytes()
+
+
+def test_to_dict_is_asdict():
+    """`to_dict` skips asdict's deep copy of each leaf: the same dict, every value of the same
+    type, and a copy (changing it leaves the configuration alone)."""
+    from elegant_mj.config import paper_preset, to_dict
+
+    cfg = paper_preset()
+    cfg.course.enabled = True
+    for c in (Config(), cfg):
+        got, want = to_dict(c), dataclasses.asdict(c)
+        assert repr(got) == repr(want)  # repr: a tuple is not a list, 1 is not 1.0
+        got["controller"]["epsilon"] = -1.0
+        assert c.controller.epsilon != -1.0

@@ -683,7 +683,7 @@ def test_bench_paths(cfg, calibration, params, tmp_path):
     metadata such as versions may vary)."""
     paths = bench_logging_paths(cfg, calibration, trials=2)
     assert set(paths) == {"logging", "logging_bytes_per_sim_s", "logging_messages_per_run",
-                          "logging_cpu_overhead_fraction"}
+                          "logging_overhead_fraction", "logging_cpu_overhead_fraction"}
     steps_per_s = paths["logging"]()
     runner = TrialRunner(cfg, params, log_every=log_every_for(cfg))
     out = tmp_path / "same.mcap"
@@ -698,7 +698,9 @@ def test_bench_paths(cfg, calibration, params, tmp_path):
     per_s = li.size / (steps * cfg.model.timestep)
     assert paths["logging_bytes_per_sim_s"]() == pytest.approx(per_s, rel=0.02)
     assert 0.8 * 35.2e3 < per_s < 1.2 * 35.2e3  # measured 35.2 kB per simulated second
-    assert np.isfinite(steps_per_s) and np.isfinite(paths["logging_cpu_overhead_fraction"]())
+    assert np.isfinite(steps_per_s)
+    for name in ("logging_overhead_fraction", "logging_cpu_overhead_fraction"):
+        assert -1.0 < paths[name]() < 10.0, name  # a share of the unlogged runs' time
 
 
 # ---- crash safety, in a subprocess -------------------------------------------------------------

@@ -323,3 +323,51 @@ def test_a_signal_inside_an_import_locks_callback_is_one_line_not_exception_igno
     assert r.returncode == EXIT[sig], r.stderr
     assert len(lines) == 1 and lines[0].startswith(f"elegant-mj: error: interrupted by "
                                                    f"{sig.name}"), r.stderr
+
+
+_IN_LLVM_CALLBACK = """
+import os, signal, sys
+from elegant_mj.cli.safety import run_guarded
+
+def command(argv):
+    import llvmlite.binding as llvm
+
+    llvm.initialize_native_target()
+    llvm.initialize_native_asmprinter()
+    machine = llvm.Target.from_default_triple().create_target_machine()
+    engine = llvm.create_mcjit_compiler(llvm.parse_assembly(""), machine)
+    engine.set_object_cache(notify_func=lambda module, data: None,
+                            getbuffer_func=lambda module: None)
+    sent = []
+
+    def tracer(frame, event, arg):
+        # Sent from inside llvmlite's ctypes callback as LLVM emits the object: handled there.
+        if event == "call" and not sent and frame.f_code.co_name == "_raw_object_cache_notify":
+            sent.append(1)
+            os.kill(os.getpid(), getattr(signal, sys.argv[1]))
+
+    sys.settrace(tracer)
+    engine.add_module(llvm.parse_assembly("define i32 @f() {\\n ret i32 1\\n}\\n"))
+    engine.finalize_object()  # outside any numba compile: no hold
+    sys.settrace(None)
+    import time
+    time.sleep(3)
+    print("ran on", sent, file=sys.stderr)
+    return 0
+
+sys.exit(run_guarded(command, None))
+"""
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_inside_llvms_object_callback_is_one_line(sig):
+    """Raised inside llvmlite's `_raw_object_cache_notify` (a ctypes callback, as LLVM emits
+    an object), the interrupt was printed as "Exception ignored on calling ctypes callback
+    function" with a traceback (test_signals' sweep, a SIGINT 1.0 s into a `learn` that
+    compiled its loop). Now it comes again a moment later, out of there."""
+    r = subprocess.run([sys.executable, "-c", _IN_LLVM_CALLBACK, sig.name],
+                       capture_output=True, text=True, timeout=60)
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    assert r.returncode == EXIT[sig], r.stderr
+    assert len(lines) == 1 and lines[0].startswith(f"elegant-mj: error: interrupted by "
+                                                   f"{sig.name}"), r.stderr

@@ -9,6 +9,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from elegant_mj.config import Config
 from elegant_mj.files import remove, remove_tree
 from elegant_mj.logs.info import info
@@ -21,50 +23,58 @@ from elegant_mj.sim.trial import TrialRunner, d0_for_trial
 def bench_logging_paths(cfg: Config, cal: Any, trials: int = 10) -> dict[str, Callable[[], float]]:
     """For `elegant-mj bench`: "logging" runs what the closed-loop path runs (a fresh runner,
     trials 0 .. trials-1) with logging at the default rate into a temporary file, and returns
-    physics steps per second, closing the file included; "logging_bytes_per_sim_s" is the last
-    file's size per simulated second and "logging_messages_per_run" its message count.
+    physics steps per second, opening and closing the file included;
+    "logging_bytes_per_sim_s" is the last file's size per simulated second and
+    "logging_messages_per_run" its message count.
 
-    "logging_cpu_overhead_fraction" runs the same trials without logging right after, and
-    compares the two runs' CPU time (`time.process_time`): on a machine shared with other
-    processes the wall-clock figures move with their load, the process's own CPU time much
-    less."""
+    "logging_overhead_fraction" and "logging_cpu_overhead_fraction" set that run against the
+    same trials unlogged, by a second fresh runner, trial by trial in alternation (unlogged
+    trial i, then logged trial i and its log call): wall time and the process's CPU time
+    (`time.process_time`). This machine's speed moves by half within seconds, and runs
+    compared whole, even back to back, differed by -0.03 to +0.30 for the same code; pairs 20
+    ms apart see the same machine."""
     geometry = LegGeometry.from_config(cfg)
     tmp = Path(tempfile.mkdtemp(prefix="elegant_mj_bench_"))
     atexit.register(remove_tree, tmp)
-    last = {"calls": 0, "bytes": 0.0, "sim_s": 0.0, "messages": 0.0, "cpu": 0.0}
+    last = {"calls": 0, "bytes": 0.0, "sim_s": 0.0, "messages": 0.0, "wall": 0.0, "cpu": 0.0}
+    clock = (time.perf_counter, time.process_time)
 
     def logging() -> float:
         path = tmp / f"bench{last['calls']}.mcap"
         last["calls"] += 1
+        plain = TrialRunner(cfg, params_for(cfg, cal))
         runner = TrialRunner(cfg, params_for(cfg, cal), log_every=log_every_for(cfg))
+        bare = np.zeros(2)  # wall, CPU of the unlogged trials
+        logged = np.zeros(2)  # of the logged ones, the file's opening and closing included
+        t = np.array([c() for c in clock])
         logger = McapRunLogger(path, cfg, geometry=geometry, calibration=cal, resume=False,
                                source="bench")
         steps = 0
-        t0 = time.perf_counter()
-        c0 = time.process_time()
         for i in range(trials):
-            res = runner.run(d0_for_trial(cfg, 0, i))
+            d0 = d0_for_trial(cfg, 0, i)
+            u = np.array([c() for c in clock])
+            plain.run(d0)
+            v = np.array([c() for c in clock])
+            res = runner.run(d0)
             logger.trial(i + 1, res, runner.weights)
             steps += res.physics_steps
+            w = np.array([c() for c in clock])
+            bare += v - u
+            logged += (w - v) + (u - t if i == 0 else 0.0)
+        u = np.array([c() for c in clock])
         logger.close()
-        elapsed = time.perf_counter() - t0
-        last["cpu"] = time.process_time() - c0
+        logged += np.array([c() for c in clock]) - u
+        last["wall"], last["cpu"] = (logged / bare - 1.0).tolist()
         last["bytes"] = float(path.stat().st_size)
         last["sim_s"] = steps * cfg.model.timestep
         last["messages"] = float(info(path).messages)
         remove(path)
-        return steps / elapsed
+        return steps / logged[0]
 
     def bytes_per_sim_s() -> float:
         return last["bytes"] / last["sim_s"] if last["sim_s"] else 0.0
 
-    def cpu_overhead() -> float:
-        runner = TrialRunner(cfg, params_for(cfg, cal))
-        c0 = time.process_time()
-        for i in range(trials):
-            runner.run(d0_for_trial(cfg, 0, i))
-        return last["cpu"] / (time.process_time() - c0) - 1.0
-
     return {"logging": logging, "logging_bytes_per_sim_s": bytes_per_sim_s,
             "logging_messages_per_run": lambda: last["messages"],
-            "logging_cpu_overhead_fraction": cpu_overhead}
+            "logging_overhead_fraction": lambda: last["wall"],
+            "logging_cpu_overhead_fraction": lambda: last["cpu"]}

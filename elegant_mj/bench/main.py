@@ -174,9 +174,6 @@ def run_bench(cfg: Config | None = None, repeats: int = 5, trials: int = 10) -> 
             continue
         out[f"{name}_steps_per_s"] = round(v)
         out[f"{name}_ratio_to_bare"] = ratio(vals)
-        if name == "logging":
-            out["logging_overhead_fraction"] = round(statistics.median(
-                x / y - 1.0 for x, y in zip(closed, vals, strict=True)), 3)
     return out
 
 

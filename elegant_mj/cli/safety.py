@@ -63,24 +63,32 @@ def _interrupt_text(signum: int) -> str:
             f"where the command has it)")
 
 
-_SWALLOW_DEPTH = 4
+_SWALLOW_DEPTH = 6
 """Frames looked at, from the one a signal interrupted."""
 _DEFER_S = 0.002
 """How long a signal that landed in such a frame waits to come again (the callback takes
 microseconds)."""
+_CALLBACKS = {("<frozen importlib._bootstrap>", "cb"),
+              ("executionengine.py", "_raw_object_cache_notify"),
+              ("executionengine.py", "_raw_object_cache_getbuffer")}
+"""(file name, function) of the Python functions C calls back whose exceptions C prints and
+drops: importlib's module-lock weakref callback and llvmlite's object-cache callbacks
+(ctypes)."""
 
 
 def _swallowing(frame: Any) -> bool:
-    """Whether an exception raised at `frame` would not unwind the command: inside a weakref
-    callback of importlib's module locks (`_get_module_lock.<locals>.cb`, run as an import
-    releases its lock) or an object's `__del__` (or a few calls below one), where Python
-    prints it as "Exception ignored in: ..." with its traceback and goes on. A SIGTERM 0.3 s
-    into `learn` landed in that callback once (test_signals, in one CI run of six)."""
+    """Whether an exception raised at `frame` would not unwind the command: inside one of the
+    `_CALLBACKS` or an object's `__del__` (or a few calls below one), where Python prints it
+    as "Exception ignored in: ..." (or "... on calling ctypes callback function") with its
+    traceback and goes on. Seen in test_signals: a SIGTERM 0.3 s into `learn` in importlib's
+    callback (one CI run of six), a SIGINT 1.0 s into a `learn` that had to compile its loop
+    in llvmlite's (`cli.held_imports` holds numba's compiles, but LLVM also emits objects
+    outside them)."""
     f, depth = frame, 0
     while f is not None and depth < _SWALLOW_DEPTH:
         code = f.f_code
-        if code.co_name == "__del__" or (code.co_name == "cb"
-                                         and code.co_filename == "<frozen importlib._bootstrap>"):
+        if code.co_name == "__del__" or (
+                (os.path.basename(code.co_filename), code.co_name) in _CALLBACKS):
             return True
         f, depth = f.f_back, depth + 1
     return False

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import tomllib
 from dataclasses import fields
@@ -23,8 +24,26 @@ def short_repr(value: Any, limit: int = 60) -> str:
     return r if len(r) <= limit else r[: limit - 3] + "..."
 
 
+_ATOMS = (str, int, float, type(None))
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, _ATOMS):
+        return value
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return {f.name: _plain(getattr(value, f.name)) for f in fields(value)}
+    if isinstance(value, (list, tuple)) and not hasattr(value, "_fields"):
+        return type(value)(_plain(v) for v in value)
+    if isinstance(value, dict):
+        return {_plain(k): _plain(v) for k, v in value.items()}
+    return copy.deepcopy(value)
+
+
 def to_dict(cfg: Config) -> dict[str, Any]:
-    return dataclasses.asdict(cfg)
+    """`dataclasses.asdict(cfg)`, without its deep copy of every leaf: the fields hold plain
+    numbers, strings and lists, and asdict costs 0.3 ms a call, which every log and every
+    unit of a batch pays several times (a test checks the two agree)."""
+    return _plain(cfg)
 
 
 def _field_types(obj: Any) -> dict[str, Any]:

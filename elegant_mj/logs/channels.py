@@ -3,6 +3,7 @@ messages and the JSON-schema topics (docs/FOXGLOVE.md)."""
 
 from __future__ import annotations
 
+import functools
 import json
 from typing import Any
 
@@ -31,11 +32,13 @@ def _json(topic: str, schema: dict[str, Any]) -> Spec:
     return topic, schema["title"], "jsonschema", json.dumps(schema).encode(), "json", {}
 
 
-def channel_specs(n_cells: int) -> list[Spec]:
-    """Every channel of the log, in `TOPICS` order."""
+@functools.cache
+def channel_specs(n_cells: int) -> tuple[Spec, ...]:
+    """Every channel of the log, in `TOPICS` order. Built once per process and cell count:
+    serializing the descriptor sets is 0.26 ms, paid by every log otherwise."""
     fds = {cls: build_file_descriptor_set(cls).SerializeToString()
            for cls in (SceneUpdate, FrameTransforms, Log)}
-    return [
+    return (
         _proto("/scene", "foxglove.SceneUpdate", fds[SceneUpdate]),
         _proto("/tf", "foxglove.FrameTransforms", fds[FrameTransforms]),
         _proto("/leg/state", "elegant_mj.LegState", flat_schema(),
@@ -45,4 +48,4 @@ def channel_specs(n_cells: int) -> list[Spec]:
         _proto("/reflex", "foxglove.Log", fds[Log]),
         _json("/weights", weights_schema(n_cells)),
         _json("/trial", TRIAL_SCHEMA),
-    ]
+    )

@@ -6,7 +6,7 @@ row i holds frame i's three messages side by side (`wire.Template`), ready for t
 
 from __future__ import annotations
 
-from functools import partial
+from functools import lru_cache, partial
 from typing import Any
 
 import numpy as np
@@ -130,3 +130,11 @@ class FrameEncoder:
         v["ctrl:cell"] = np.nan_to_num(frames[:, K.FRAME.cell], nan=-1.0)
         v["ctrl:lift_reflex"] = frames[:, K.FRAME.lift_reflex] > 0.5
         v["ctrl:pp_active"] = frames[:, K.FRAME.pp] > 0.5
+
+
+@lru_cache(maxsize=16)
+def frame_encoder(geom: LegGeometry, period: float) -> FrameEncoder:
+    """The encoder of a geometry and CPG period, built once per process (0.7 ms: every log of
+    an experiment's short runs would build the same one again); an encoder keeps no state
+    between calls."""
+    return FrameEncoder(geom, period)

@@ -36,7 +36,7 @@ from elegant_mj.files import open_binary_stream, remove, signals_held
 from elegant_mj.logs import metadata as meta
 from elegant_mj.logs import resume as R
 from elegant_mj.logs.channels import channel_specs
-from elegant_mj.logs.encode import FRAME_TOPICS, FrameEncoder
+from elegant_mj.logs.encode import FRAME_TOPICS, frame_encoder
 from elegant_mj.logs.messages import (
     reflex_log,
     reflexes_from_frames,
@@ -125,7 +125,7 @@ class McapRunLogger:
             schema_id = self._w.register_schema(name, encoding, data)
             self._ids[topic] = self._w.register_channel(topic, msg_encoding, schema_id, metadata)
             self._seq[topic] = 1
-        self._encoder = FrameEncoder(self.geometry, cfg.controller.period)
+        self._encoder = frame_encoder(self.geometry, cfg.controller.period)
         self._scenes = SceneStates(self.geometry)
         self._write_metadata(seed if seed is not None else cfg.run.seed, source)
         self._next_ns = self._gap_ns
@@ -293,12 +293,6 @@ class McapRunLogger:
             self._last_weights = w
         self._trials[index] = (start, end, str(record["outcome"]))
         self._next_ns = self._start_after(end)
-
-    def _add(self, topic: str, data: bytes, log_ns: int) -> None:
-        """One message, published at its log time, numbered per channel from 1."""
-        seq = self._seq[topic]
-        self._w.add_message(self._ids[topic], log_ns, data, log_ns, seq)
-        self._seq[topic] = seq + 1
 
     def _add(self, topic: str, data: bytes, log_ns: int) -> None:
         """One message, published at its log time, numbered per channel from 1."""

@@ -22,6 +22,7 @@ while something is in sight.
 from __future__ import annotations
 
 import dataclasses
+import functools
 from dataclasses import dataclass
 from typing import Any
 
@@ -229,7 +230,7 @@ def touched_obstacle(geom: LegGeometry, frames: np.ndarray) -> np.ndarray:
     obstacles together, so contact goes to the obstacle nearest the foot."""
     found = frames[:, K.FRAME.obs_found] > 0.5
     out = np.full(len(frames), -1, np.int64)
-    if not geom.obstacles:
+    if not geom.obstacles or not found.any():  # most trials touch nothing
         return out
     x = (foot_x(geom, frames) - geom.belt[0] - frames[:, K.FRAME.belt_x])[:, None]
     lo = np.array([o[1] for o in geom.obstacles])[None, :]
@@ -292,6 +293,14 @@ and each message swaps in the real time as padded 5-byte varints (same length, v
 protobuf), because serializing a dozen entities costs tens of microseconds a message."""
 
 
+@functools.lru_cache(maxsize=16)
+def _templates(geom: LegGeometry) -> dict[int, bytes]:
+    """The serialized scene of each key seen so far, per geometry (frozen, so hashable): shared
+    by every log of the process on that geometry, since a template costs about 0.16 ms and a
+    log of short runs would build each again. A course trial has its own geometry."""
+    return {}
+
+
 class SceneStates:
     """The /scene message of each scene key, built once and stamped per use. Every message
     holds the whole scene (and deletes the markers that are off), so that the latest /scene
@@ -300,7 +309,7 @@ class SceneStates:
 
     def __init__(self, geom: LegGeometry) -> None:
         self.geom = geom
-        self._cache: dict[int, bytes] = {}
+        self._cache = _templates(geom)
         self._sec = padded_varint_bytes(_SEC_MARK)
         self._nsec = padded_varint_bytes(_NSEC_MARK)
 

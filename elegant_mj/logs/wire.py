@@ -24,6 +24,8 @@ _WT_VARINT, _WT_I64, _WT_LEN, _WT_I32 = 0, 1, 2, 5
 _VARINT_TYPES = (FieldDescriptor.TYPE_INT64, FieldDescriptor.TYPE_INT32,
                  FieldDescriptor.TYPE_UINT32, FieldDescriptor.TYPE_UINT64,
                  FieldDescriptor.TYPE_ENUM)
+_GROUPS = np.arange(0, 35, 7, dtype=np.uint64)
+"""A padded varint's 7-bit groups, least significant first."""
 _KIND_FORMAT = {"f8": "<f8", "i4": "<i4", "b1": "u1", "v5": ("u1", (5,))}
 
 
@@ -41,11 +43,9 @@ def varint(v: int) -> bytes:
 def padded_varint(values: np.ndarray) -> np.ndarray:
     """Each value (0 <= v < 2**35) as a 5-byte varint, (n, 5) uint8. Protobuf decoders accept
     over-long varints; a fixed width keeps every message of a type the same length."""
-    v = np.asarray(values, dtype=np.uint64)
-    out = np.empty((len(v), 5), np.uint8)
-    for i in range(4):
-        out[:, i] = ((v >> np.uint64(7 * i)) & np.uint64(0x7F)) | np.uint64(0x80)
-    out[:, 4] = (v >> np.uint64(28)) & np.uint64(0x7F)
+    v = np.asarray(values, dtype=np.uint64).reshape(-1, 1)
+    out = ((v >> _GROUPS) & np.uint64(0x7F)).astype(np.uint8)  # one broadcast: 5x fewer calls
+    out[:, :4] |= np.uint8(0x80)
     return out
 
 
