@@ -185,3 +185,21 @@ def test_single_messages_on_a_row_channel_are_refused() -> None:
     records, starts = message_rows(rows, [(0, 4)], [1], [1], np.array([1, 2]))
     with pytest.raises(ValueError, match="out of order"):
         Block().rows(records, starts, [1], np.array([1, 2]), [(1, 1, 1, 1, b"")])
+
+
+def test_padded_varints_are_five_byte_varints() -> None:
+    """Both encoders of a 5-byte varint (one value, a column) give each 7-bit group, least
+    significant first, with the continuation bit on all but the last, which protobuf reads
+    back as the value."""
+    from google.protobuf.internal.decoder import _DecodeVarint
+
+    from elegant_mj.logs.wire import padded_varint, padded_varint_bytes
+
+    rng = np.random.default_rng(1)
+    values = [0, 1, 127, 128, 2**14, 2**21 - 1, 2**28, 999_999_999, 2**35 - 1,
+              *rng.integers(0, 2**35, 2000).tolist()]
+    column = padded_varint(np.array(values))
+    for v, row in zip(values, column, strict=True):
+        want = bytes([((v >> (7 * i)) & 0x7F) | (0x80 if i < 4 else 0) for i in range(5)])
+        assert padded_varint_bytes(v) == row.tobytes() == want, v
+        assert _DecodeVarint(want, 0) == (v, 5)

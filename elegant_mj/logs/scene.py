@@ -291,13 +291,16 @@ _NSEC_MARK = 2**28 + 0x3C3C3
 """Placeholder timestamps, each a 5-byte varint: a scene is serialized once per key with these,
 and each message swaps in the real time as padded 5-byte varints (same length, valid
 protobuf), because serializing a dozen entities costs tens of microseconds a message."""
+_NANOS_TAG = bytes([2 << 3])
+"""google.protobuf.Timestamp's `nanos` (field 2, a varint), right after `seconds` (field 1)."""
 
 
 @functools.lru_cache(maxsize=16)
-def _templates(geom: LegGeometry) -> dict[int, bytes]:
-    """The serialized scene of each key seen so far, per geometry (frozen, so hashable): shared
-    by every log of the process on that geometry, since a template costs about 0.16 ms and a
-    log of short runs would build each again. A course trial has its own geometry."""
+def _templates(geom: LegGeometry) -> dict[int, list[bytes]]:
+    """The serialized scene of each key seen so far, per geometry (frozen, so hashable), cut
+    at its timestamps: shared by every log of the process on that geometry, since a template
+    costs about 0.16 ms and a log of short runs would build each again. A course trial has
+    its own geometry."""
     return {}
 
 
@@ -310,8 +313,8 @@ class SceneStates:
     def __init__(self, geom: LegGeometry) -> None:
         self.geom = geom
         self._cache = _templates(geom)
-        self._sec = padded_varint_bytes(_SEC_MARK)
-        self._nsec = padded_varint_bytes(_NSEC_MARK)
+        self._stamp = padded_varint_bytes(_SEC_MARK) + _NANOS_TAG + padded_varint_bytes(
+            _NSEC_MARK)
 
     def build(self, key: int, time_ns: int = 0) -> SceneUpdate:
         """The SceneUpdate of `key` (see `scene_keys`), every entity stamped `time_ns`."""
@@ -338,20 +341,20 @@ class SceneStates:
             item.timestamp.seconds, item.timestamp.nanos = sec, nsec
         return update
 
-    def _template(self, key: int) -> bytes:
+    def _template(self, key: int) -> list[bytes]:
+        """The key's message cut at each stamp (seconds, the nanos tag, nanos, as placeholders
+        in 5-byte varints): the pieces between which `message` puts the real stamp."""
         update = self.build(key)
         for item in (*update.entities, *update.deletions):
             item.timestamp.seconds, item.timestamp.nanos = _SEC_MARK, _NSEC_MARK
-        data = update.SerializeToString()
-        n = len(update.entities) + len(update.deletions)
-        if data.count(self._sec) != n or data.count(self._nsec) != n:
+        parts = update.SerializeToString().split(self._stamp)
+        if len(parts) - 1 != len(update.entities) + len(update.deletions):
             raise ValueError("scene placeholder timestamps are not unique in the encoding")
-        return data
+        return parts
 
     def message(self, key: int, time_ns: int) -> bytes:
-        data = self._cache.get(key)
-        if data is None:
-            data = self._cache[key] = self._template(key)
+        parts = self._cache.get(key)
+        if parts is None:
+            parts = self._cache[key] = self._template(key)
         sec, nsec = divmod(int(time_ns), 1_000_000_000)
-        return data.replace(self._sec, padded_varint_bytes(sec)).replace(
-            self._nsec, padded_varint_bytes(nsec))
+        return (padded_varint_bytes(sec) + _NANOS_TAG + padded_varint_bytes(nsec)).join(parts)

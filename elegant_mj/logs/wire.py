@@ -50,8 +50,11 @@ def padded_varint(values: np.ndarray) -> np.ndarray:
 
 
 def padded_varint_bytes(v: int) -> bytes:
-    """One value as a 5-byte varint (pure Python: for single values numpy costs more)."""
-    return bytes([((v >> (7 * i)) & 0x7F) | 0x80 for i in range(4)] + [(v >> 28) & 0x7F])
+    """One value as a 5-byte varint (pure Python: for single values numpy costs more). Each
+    7-bit group moved to its own byte in one integer, then the four continuation bits."""
+    x = ((v & 0x7F) | (v & 0x3F80) << 1 | (v & 0x1FC000) << 2 | (v & 0xFE00000) << 3
+         | (v & 0x7F0000000) << 4 | 0x80808080)
+    return x.to_bytes(5, "little")
 
 
 class Wire:
