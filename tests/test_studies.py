@@ -164,3 +164,18 @@ def test_study_without_resume_refuses_a_finished_directory(tmp_path):
     with pytest.raises(ResumeError, match=r"already holds 16 run\(s\) of a study.*--resume"):
         run_study("gating", Config(), out, backend=ONE, size_override=sz)
     assert _tree(out) == before
+
+
+def test_course_units_are_costed_by_their_trials_model(tmp_path):
+    """The pool starts the longest units first: a unit trained on courses costs its trials
+    at COURSE_TRIAL_COST each, so the full course study's 10 course units (150 course trials
+    and 50 tests) go before the one-obstacle ones (300 trials and 50 course tests), whose
+    trial count alone would have put them first and left a course unit as the straggler."""
+    from elegant_mj.experiments.studies import course
+
+    specs = course.plan(Config(), tmp_path, course.SIZES["full"])
+    order = [os.path.basename(s.dir).split("-")[0] for s in sorted(specs, key=U.unit_cost,
+                                                                   reverse=True)]
+    assert order == ["course"] * 10 + ["single"] * 10 + ["untrained"] * 10
+    single = next(s for s in specs if "single" in s.dir)
+    assert U.unit_cost(single) == 300 + 50 * U.COURSE_TRIAL_COST
