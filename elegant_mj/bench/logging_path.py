@@ -32,10 +32,20 @@ def bench_logging_paths(cfg: Config, cal: Any, trials: int = 10) -> dict[str, Ca
     trial i, then logged trial i and its log call): wall time and the process's CPU time
     (`time.process_time`). This machine's speed moves by half within seconds, and runs
     compared whole, even back to back, differed by -0.03 to +0.30 for the same code; pairs 20
-    ms apart see the same machine."""
+    ms apart see the same machine.
+
+    A first log is written before any is timed, as the closed loop is run once before it is:
+    a process's first log pays once for what every later one reuses (package versions from
+    importlib.metadata, imports, the scene's templates), 18 ms here, which would otherwise
+    sit in the first repeat alone."""
     geometry = LegGeometry.from_config(cfg)
     tmp = Path(tempfile.mkdtemp(prefix="elegant_mj_bench_"))
     atexit.register(remove_tree, tmp)
+    first = TrialRunner(cfg, params_for(cfg, cal), log_every=log_every_for(cfg))
+    with McapRunLogger(tmp / "first.mcap", cfg, geometry=geometry, calibration=cal,
+                       resume=False, source="bench") as logger:
+        logger.trial(1, first.run(d0_for_trial(cfg, 0, 0)), first.weights)
+    remove(tmp / "first.mcap")
     last = {"calls": 0, "bytes": 0.0, "sim_s": 0.0, "messages": 0.0, "wall": 0.0, "cpu": 0.0}
     clock = (time.perf_counter, time.process_time)
 
