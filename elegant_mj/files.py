@@ -26,8 +26,7 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import IO, Any
 
-_HELD = {signal.SIGINT, signal.SIGTERM}
-_HELD_NUMBERS = tuple(int(s) for s in sorted(_HELD))
+_HELD = (int(signal.SIGINT), int(signal.SIGTERM))
 
 
 def _umask() -> int:
@@ -71,7 +70,7 @@ def signals_held() -> Iterator[None]:
     # `_signal`, the C module `signal` wraps: its `signal`/`getsignal` convert every handler to
     # and from enums, 27 us for this block against 4 us here. Every trial holds signals twice
     # (its line, its log), which is a tenth of a kinematic trial's Python. Same handlers.
-    old = {s: _signal.getsignal(s) for s in _HELD_NUMBERS}
+    old = {s: _signal.getsignal(s) for s in _HELD}
     held = [s for s, h in old.items() if h is not None]  # None: set outside Python; left be
     for s in held:
         _signal.signal(s, note)

@@ -44,7 +44,7 @@ from elegant_mj.experiments.reproduce_sizes import (
     resolve_sizes,
 )
 from elegant_mj.experiments.seed_replays import finish_extras, submit_replays
-from elegant_mj.experiments.units import Unit
+from elegant_mj.experiments.units import Unit, by_cost
 from elegant_mj.files import write_text_atomic
 
 __all__ = ["FULL", "QUICK", "SIZES_ENV", "WorldPlan", "by_cost", "check_resume", "grade_world",
@@ -199,11 +199,6 @@ def plan_world(cfg: Config, out: Path, sz: dict[str, Any]) -> WorldPlan:
     return WorldPlan(cfg, out, sz, (c1, c2, c3), (d1, d2, d3), (p2, p3), specs, t_warm, t_cal)
 
 
-def by_cost(specs: list[Unit]) -> list[Unit]:
-    """Longest runs first, so that the pool does not end waiting on one long straggler."""
-    return sorted(specs, key=unit_cost, reverse=True)
-
-
 def grade_world(plan: WorldPlan, *, full: bool, backend: Backend = Backend(),
                 label: str = "physical", figures: bool = True
                 ) -> tuple[dict[str, Any], list[Any]]:
@@ -264,16 +259,3 @@ def grade_world(plan: WorldPlan, *, full: bool, backend: Backend = Backend(),
     finally:
         steps.close()
     return results, claims
-
-
-KINEMATIC_TRIAL_COST = 1 / 80
-"""A kinematic trial's cost in physical trials (`bench --kinematic`: 86.9x as many trials per
-second, at load 28-30), for ordering a batch that holds both worlds' runs."""
-
-
-def unit_cost(u: Unit) -> float:
-    """A unit's trials (training, recording and frozen tests), in physical trials."""
-    tests = u.frozen_trials * (len(u.snapshots) + 1)
-    trials = int(u.config["run"]["trials"]) + u.post_trials + tests
-    kinematic = u.config.get("world", {}).get("kind") == "kinematic"
-    return trials * KINEMATIC_TRIAL_COST if kinematic else float(trials)

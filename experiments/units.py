@@ -353,3 +353,29 @@ def check_finished_files(unit: Unit) -> None:
             why = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
             raise ResumeError(f"cannot resume: {p} of a finished run is damaged "
                               f"({why[:120]}); delete {d} to run it again") from None
+
+
+KINEMATIC_TRIAL_COST = 1 / 80
+"""A kinematic trial's cost in physical trials (`bench --kinematic`: 86.9x as many trials per
+second, at load 28-30), for ordering a batch that holds both worlds' runs."""
+COURSE_TRIAL_COST = 7.2
+"""A course trial's cost in one-obstacle trials: 19.3 k physics steps against 3.1 k, each 1.17x
+the one-obstacle model's (`study course --quick`, default configuration, and `bench
+--studies`' bare samples of both models)."""
+
+
+def unit_cost(u: Unit) -> float:
+    """A unit's trials (training, recording, frozen tests, a study's test on `post_changes`),
+    in one-obstacle trials of the physical world."""
+    on_courses = bool(u.config.get("course", {}).get("enabled", False))
+    tested_on_courses = bool((u.post_changes or {}).get("course.enabled", on_courses))
+    tests = u.frozen_trials * (len(u.snapshots) + 1)
+    trials = ((int(u.config["run"]["trials"]) + tests) * (COURSE_TRIAL_COST if on_courses else 1)
+              + u.post_trials * (COURSE_TRIAL_COST if tested_on_courses else 1))
+    kinematic = u.config.get("world", {}).get("kind") == "kinematic"
+    return trials * KINEMATIC_TRIAL_COST if kinematic else float(trials)
+
+
+def by_cost(specs: list[Unit]) -> list[Unit]:
+    """Longest runs first, so that the pool does not end waiting on one long straggler."""
+    return sorted(specs, key=unit_cost, reverse=True)

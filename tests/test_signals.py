@@ -283,53 +283,14 @@ def test_every_numba_compile_inside_a_command_runs_with_the_signals_held():
 
 _IN_CALLBACK = """
 import os, signal, sys
-sys.path.insert(0, sys.argv[2])
 from elegant_mj.cli.safety import run_guarded
+sig, where = getattr(signal, sys.argv[1]), sys.argv[2]
+sys.path.insert(0, sys.argv[3])
 
-def command(argv):
-    sent = []
-
-    def tracer(frame, event, arg):
-        # The signal sent from inside importlib's module-lock callback: it is handled there.
-        if (event == "call" and not sent and frame.f_code.co_name == "cb"
-                and frame.f_code.co_filename == "<frozen importlib._bootstrap>"):
-            sent.append(1)
-            os.kill(os.getpid(), getattr(signal, sys.argv[1]))
-
-    sys.settrace(tracer)
+def import_lock():
     import fresh_a, fresh_b  # noqa: F401  (imported for the first time: their locks die)
-    sys.settrace(None)
-    import time
-    time.sleep(3)
-    print("ran on", sent, file=sys.stderr)
-    return 0
 
-sys.exit(run_guarded(command, None))
-"""
-
-
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
-def test_a_signal_inside_an_import_locks_callback_is_one_line_not_exception_ignored(tmp_path,
-                                                                                     sig):
-    """Raised inside importlib's weakref callback `_get_module_lock.<locals>.cb` (run as an
-    import releases its lock), the interrupt was printed as "Exception ignored in: ..." with a
-    traceback and dropped, and the command ran on (test_signals' sweep hit it once, a SIGTERM
-    0.3 s into `learn`). Now it comes again a moment later, out of there."""
-    for name in ("fresh_a", "fresh_b"):
-        (tmp_path / f"{name}.py").write_text("X = 1\n")
-    r = subprocess.run([sys.executable, "-c", _IN_CALLBACK, sig.name, str(tmp_path)],
-                       capture_output=True, text=True, timeout=60)
-    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
-    assert r.returncode == EXIT[sig], r.stderr
-    assert len(lines) == 1 and lines[0].startswith(f"elegant-mj: error: interrupted by "
-                                                   f"{sig.name}"), r.stderr
-
-
-_IN_LLVM_CALLBACK = """
-import os, signal, sys
-from elegant_mj.cli.safety import run_guarded
-
-def command(argv):
+def llvm_object():  # outside any numba compile: no hold
     import llvmlite.binding as llvm
 
     llvm.initialize_native_target()
@@ -338,17 +299,26 @@ def command(argv):
     engine = llvm.create_mcjit_compiler(llvm.parse_assembly(""), machine)
     engine.set_object_cache(notify_func=lambda module, data: None,
                             getbuffer_func=lambda module: None)
+    engine.add_module(llvm.parse_assembly("define i32 @f() {\\n ret i32 1\\n}\\n"))
+    engine.finalize_object()
+
+CASES = {"import_lock": (import_lock, "<frozen importlib._bootstrap>", "cb"),
+         "llvm_object": (llvm_object, "executionengine.py", "_raw_object_cache_notify")}
+
+def command(argv):
+    work, file, function = CASES[where]
     sent = []
 
     def tracer(frame, event, arg):
-        # Sent from inside llvmlite's ctypes callback as LLVM emits the object: handled there.
-        if event == "call" and not sent and frame.f_code.co_name == "_raw_object_cache_notify":
+        # The signal sent from inside the callback: it is handled there.
+        code = frame.f_code
+        if (event == "call" and not sent and code.co_name == function
+                and os.path.basename(code.co_filename) == file):
             sent.append(1)
-            os.kill(os.getpid(), getattr(signal, sys.argv[1]))
+            os.kill(os.getpid(), sig)
 
     sys.settrace(tracer)
-    engine.add_module(llvm.parse_assembly("define i32 @f() {\\n ret i32 1\\n}\\n"))
-    engine.finalize_object()  # outside any numba compile: no hold
+    work()
     sys.settrace(None)
     import time
     time.sleep(3)
@@ -359,13 +329,22 @@ sys.exit(run_guarded(command, None))
 """
 
 
+@pytest.mark.parametrize("where", ["import_lock", "llvm_object"])
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
-def test_a_signal_inside_llvms_object_callback_is_one_line(sig):
-    """Raised inside llvmlite's `_raw_object_cache_notify` (a ctypes callback, as LLVM emits
-    an object), the interrupt was printed as "Exception ignored on calling ctypes callback
-    function" with a traceback (test_signals' sweep, a SIGINT 1.0 s into a `learn` that
-    compiled its loop). Now it comes again a moment later, out of there."""
-    r = subprocess.run([sys.executable, "-c", _IN_LLVM_CALLBACK, sig.name],
+def test_a_signal_inside_a_callback_that_c_drops_exceptions_of_is_one_line(tmp_path, sig,
+                                                                           where):
+    """Raised inside a Python function that C calls back and whose exceptions it prints and
+    drops, the interrupt was printed with a traceback and the command ran on; each seen once
+    in test_signals' sweep:
+    - importlib's weakref callback `_get_module_lock.<locals>.cb` (run as an import releases
+      its lock): "Exception ignored in: ...", a SIGTERM 0.3 s into `learn`;
+    - llvmlite's `_raw_object_cache_notify` (a ctypes callback, as LLVM emits an object):
+      "Exception ignored on calling ctypes callback function", a SIGINT 1.0 s into a `learn`
+      that compiled its loop.
+    Now it comes again a moment later, out of there."""
+    for name in ("fresh_a", "fresh_b"):
+        (tmp_path / f"{name}.py").write_text("X = 1\n")
+    r = subprocess.run([sys.executable, "-c", _IN_CALLBACK, sig.name, where, str(tmp_path)],
                        capture_output=True, text=True, timeout=60)
     lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
     assert r.returncode == EXIT[sig], r.stderr

@@ -172,10 +172,10 @@ def test_course_units_are_costed_by_their_trials_model(tmp_path):
     and 50 tests) go before the one-obstacle ones (300 trials and 50 course tests), whose
     trial count alone would have put them first and left a course unit as the straggler."""
     from elegant_mj.experiments.studies import course
+    from elegant_mj.experiments.units import COURSE_TRIAL_COST, by_cost, unit_cost
 
     specs = course.plan(Config(), tmp_path, course.SIZES["full"])
-    order = [os.path.basename(s.dir).split("-")[0] for s in sorted(specs, key=U.unit_cost,
-                                                                   reverse=True)]
+    order = [os.path.basename(s.dir).split("-")[0] for s in by_cost(specs)]
     assert order == ["course"] * 10 + ["single"] * 10 + ["untrained"] * 10
     single = next(s for s in specs if "single" in s.dir)
-    assert U.unit_cost(single) == 300 + 50 * U.COURSE_TRIAL_COST
+    assert unit_cost(single) == 300 + 50 * COURSE_TRIAL_COST

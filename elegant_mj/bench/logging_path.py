@@ -47,33 +47,34 @@ def bench_logging_paths(cfg: Config, cal: Any, trials: int = 10) -> dict[str, Ca
         logger.trial(1, first.run(d0_for_trial(cfg, 0, 0)), first.weights)
     remove(tmp / "first.mcap")
     last = {"calls": 0, "bytes": 0.0, "sim_s": 0.0, "messages": 0.0, "wall": 0.0, "cpu": 0.0}
-    clock = (time.perf_counter, time.process_time)
+
+    def now() -> np.ndarray:
+        return np.array([time.perf_counter(), time.process_time()])
 
     def logging() -> float:
         path = tmp / f"bench{last['calls']}.mcap"
         last["calls"] += 1
         plain = TrialRunner(cfg, params_for(cfg, cal))
         runner = TrialRunner(cfg, params_for(cfg, cal), log_every=log_every_for(cfg))
-        bare = np.zeros(2)  # wall, CPU of the unlogged trials
-        logged = np.zeros(2)  # of the logged ones, the file's opening and closing included
-        t = np.array([c() for c in clock])
+        t = now()
         logger = McapRunLogger(path, cfg, geometry=geometry, calibration=cal, resume=False,
                                source="bench")
+        logged = now() - t  # wall, CPU of the logged trials, the log's opening and closing
+        bare = np.zeros(2)  # of the unlogged ones
         steps = 0
         for i in range(trials):
             d0 = d0_for_trial(cfg, 0, i)
-            u = np.array([c() for c in clock])
+            t = now()
             plain.run(d0)
-            v = np.array([c() for c in clock])
+            u = now()
             res = runner.run(d0)
             logger.trial(i + 1, res, runner.weights)
             steps += res.physics_steps
-            w = np.array([c() for c in clock])
-            bare += v - u
-            logged += (w - v) + (u - t if i == 0 else 0.0)
-        u = np.array([c() for c in clock])
+            bare += u - t
+            logged += now() - u
+        t = now()
         logger.close()
-        logged += np.array([c() for c in clock]) - u
+        logged += now() - t
         last["wall"], last["cpu"] = (logged / bare - 1.0).tolist()
         last["bytes"] = float(path.stat().st_size)
         last["sim_s"] = steps * cfg.model.timestep

@@ -295,6 +295,11 @@ _NANOS_TAG = bytes([2 << 3])
 """google.protobuf.Timestamp's `nanos` (field 2, a varint), right after `seconds` (field 1)."""
 
 
+def _stamp(sec: int, nsec: int) -> bytes:
+    """A Timestamp's fields as every scene entity carries them: seconds, then nanos."""
+    return padded_varint_bytes(sec) + _NANOS_TAG + padded_varint_bytes(nsec)
+
+
 @functools.lru_cache(maxsize=16)
 def _templates(geom: LegGeometry) -> dict[int, list[bytes]]:
     """The serialized scene of each key seen so far, per geometry (frozen, so hashable), cut
@@ -313,8 +318,6 @@ class SceneStates:
     def __init__(self, geom: LegGeometry) -> None:
         self.geom = geom
         self._cache = _templates(geom)
-        self._stamp = padded_varint_bytes(_SEC_MARK) + _NANOS_TAG + padded_varint_bytes(
-            _NSEC_MARK)
 
     def build(self, key: int, time_ns: int = 0) -> SceneUpdate:
         """The SceneUpdate of `key` (see `scene_keys`), every entity stamped `time_ns`."""
@@ -347,7 +350,7 @@ class SceneStates:
         update = self.build(key)
         for item in (*update.entities, *update.deletions):
             item.timestamp.seconds, item.timestamp.nanos = _SEC_MARK, _NSEC_MARK
-        parts = update.SerializeToString().split(self._stamp)
+        parts = update.SerializeToString().split(_stamp(_SEC_MARK, _NSEC_MARK))
         if len(parts) - 1 != len(update.entities) + len(update.deletions):
             raise ValueError("scene placeholder timestamps are not unique in the encoding")
         return parts
@@ -356,5 +359,4 @@ class SceneStates:
         parts = self._cache.get(key)
         if parts is None:
             parts = self._cache[key] = self._template(key)
-        sec, nsec = divmod(int(time_ns), 1_000_000_000)
-        return (padded_varint_bytes(sec) + _NANOS_TAG + padded_varint_bytes(nsec)).join(parts)
+        return _stamp(*divmod(int(time_ns), 1_000_000_000)).join(parts)

@@ -78,29 +78,11 @@ def run_study_unit(unit: Unit) -> dict[str, Any]:
     return result
 
 
-COURSE_TRIAL_COST = 7.2
-"""A course trial's cost in one-obstacle trials: 19.3 k physics steps against 3.1 k, each 1.17x
-the one-obstacle model's (`study course --quick`, default configuration, and `bench
---studies`' bare samples of both models)."""
-
-
-def unit_cost(u: Unit) -> float:
-    """A unit's training and frozen-test trials, in one-obstacle trials."""
-    def per_trial(course: bool) -> float:
-        return COURSE_TRIAL_COST if course else 1.0
-
-    trained_on_courses = bool(u.config.get("course", {}).get("enabled", False))
-    tested_on_courses = bool((u.post_changes or {}).get("course.enabled", trained_on_courses))
-    return (u.config["run"]["trials"] * per_trial(trained_on_courses)
-            + u.post_trials * per_trial(tested_on_courses))
-
-
 def run(specs: list[Unit], backend: Backend, desc: str) -> None:
     from elegant_mj.experiments.batch import run_units
+    from elegant_mj.experiments.units import by_cost
 
-    # Longest runs first, so that the pool does not end waiting on one straggler.
-    by_cost = sorted(specs, key=unit_cost, reverse=True)
-    run_units(by_cost, backend, desc=desc, fn=run_study_unit)
+    run_units(by_cost(specs), backend, desc=desc, fn=run_study_unit)
     for s in specs:  # a unit finished under other test settings is not this one
         done = json.loads((Path(s.dir) / "unit.json").read_text())
         if done.get("post_changes") != s.post_changes:
