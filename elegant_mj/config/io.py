@@ -28,20 +28,14 @@ _ATOMS = (str, int, float, type(None))
 
 
 def _plain(value: Any) -> Any:
-    if isinstance(value, _ATOMS):
-        return value
     if dataclasses.is_dataclass(value) and not isinstance(value, type):
         return {f.name: _plain(getattr(value, f.name)) for f in fields(value)}
-    if isinstance(value, (list, tuple)) and not hasattr(value, "_fields"):
-        return type(value)(_plain(v) for v in value)
-    if isinstance(value, dict):
-        return {_plain(k): _plain(v) for k, v in value.items()}
-    return copy.deepcopy(value)
+    return value if isinstance(value, _ATOMS) else copy.deepcopy(value)
 
 
 def to_dict(cfg: Config) -> dict[str, Any]:
     """`dataclasses.asdict(cfg)`, without its deep copy of every leaf: the fields hold plain
-    numbers, strings and lists, and asdict costs 0.3 ms a call, which every log and every
+    numbers, strings and booleans, and asdict costs 0.3 ms a call, which every log and every
     unit of a batch pays several times (a test checks the two agree)."""
     return _plain(cfg)
 
